@@ -1,0 +1,1 @@
+"""MODAN for USD viewer and offscreen renderer (installed with the ``[viewer]`` extra)."""

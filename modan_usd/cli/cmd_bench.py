@@ -34,7 +34,8 @@ def machine() -> dict[str, Any]:
     import numpy
     import pinocchio
     import scipy
-    from pxr import Usd
+
+    from modan_usd.usd import usd_version
 
     cpu = platform.processor() or platform.machine()
     try:
@@ -43,7 +44,7 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return {"cpu": cpu, "python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "pinocchio": pinocchio.__version__, "usd": ".".join(map(str, Usd.GetVersion()))}
+            "pinocchio": pinocchio.__version__, "usd": usd_version()}
 
 
 def register(sub: argparse._SubParsersAction) -> None:

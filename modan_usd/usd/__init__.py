@@ -3,3 +3,10 @@
 from modan_usd.usd.schema_registration import plugin_dir, register_schemas
 
 register_schemas()
+
+
+def usd_version() -> str:
+    """The usd-core version, e.g. ``"0.26.11"``."""
+    from pxr import Usd
+
+    return ".".join(map(str, Usd.GetVersion()))

@@ -18,6 +18,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "modan_usd.cli.cmd_info",
     "modan_usd.cli.cmd_demo",
     "modan_usd.cli.cmd_bench",
+    "modan_usd.cli.cmd_check",
 )
 
 

@@ -19,6 +19,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "modan_usd.cli.cmd_demo",
     "modan_usd.cli.cmd_bench",
     "modan_usd.cli.cmd_check",
+    "modan_usd.cli.cmd_rig",
+    "modan_usd.cli.cmd_preset",
 )
 
 

@@ -107,6 +107,9 @@ def save_layer_atomic(layer: Sdf.Layer, path: str | os.PathLike[str]) -> Path:
     try:
         if not layer.Export(tmp):
             raise StageError(f"could not write '{path}'")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -186,3 +189,8 @@ def save_edit_layer(stage: Usd.Stage, layer_path: str | os.PathLike[str], input_
         for p in fixed:
             layer.subLayerPaths.append(p)
     return save_layer_atomic(layer, layer_path)
+
+
+def stage_meters_per_unit(stage: Usd.Stage) -> float:
+    """The stage's ``metersPerUnit`` (1 cm stage: 0.01)."""
+    return float(UsdGeom.GetStageMetersPerUnit(stage))

@@ -15,6 +15,10 @@ from modan_usd.errors import InputError
 # name -> script under tests/benchmarks/ exposing ``run(repeats) -> list[dict]``
 BENCHMARKS: dict[str, str] = {
     "ik": "bench_ik.py",
+    "motion": "bench_motion.py",
+    "collision": "bench_collision.py",
+    "render": "bench_render.py",
+    "reuse": "bench_reuse.py",
 }
 BENCH_DIR = Path(__file__).resolve().parents[2] / "tests" / "benchmarks"
 

@@ -155,8 +155,10 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
         if not any(Path(layer.ComputeAbsolutePath(p)).resolve() == input_path for p in layer.subLayerPaths):
             layer.subLayerPaths.append(relative)
     else:
-        layer = Sdf.Layer.CreateAnonymous(layer_path.suffix)
-        layer.subLayerPaths.append(str(input_path))
+        # a layer with the final identifier, in memory only: relative sublayer paths resolve from its folder
+        layer = Sdf.Layer.FindOrOpen(str(layer_path.resolve())) or Sdf.Layer.New(
+            Sdf.FileFormat.FindByExtension(layer_path.suffix.lstrip(".")), str(layer_path.resolve()))
+        layer.subLayerPaths.append(relative)
     stage = Usd.Stage.Open(layer)
     stage.SetEditTarget(stage.GetRootLayer())
     _copy_metadata(Usd.Stage.Open(str(input_path)), stage)
@@ -175,20 +177,16 @@ def _copy_metadata(source: Usd.Stage, target: Usd.Stage) -> None:
 def save_edit_layer(stage: Usd.Stage, layer_path: str | os.PathLike[str], input_path: str | os.PathLike[str]) -> Path:
     """Save the edit layer of :func:`open_edit_stage` to ``layer_path`` atomically.
 
-    The input is sublayered by a path relative to the layer's folder so that
-    the pair can be moved together.
+    Args:
+        stage: The stage returned by :func:`open_edit_stage`.
+        layer_path: The ``--layer`` path.
+        input_path: The input stage (kept for symmetry with the opening call).
+
+    Returns:
+        The written path.
     """
-    layer = stage.GetRootLayer()
-    folder = Path(layer_path).resolve().parent
-    absolute = str(Path(input_path).resolve())
-    paths = list(layer.subLayerPaths)
-    fixed = [os.path.relpath(p, folder) if os.path.isabs(p) and Path(p).resolve() == Path(absolute) else p
-             for p in paths]
-    if fixed != paths:
-        layer.subLayerPaths.clear()
-        for p in fixed:
-            layer.subLayerPaths.append(p)
-    return save_layer_atomic(layer, layer_path)
+    del input_path
+    return save_layer_atomic(stage.GetRootLayer(), layer_path)
 
 
 def stage_meters_per_unit(stage: Usd.Stage) -> float:

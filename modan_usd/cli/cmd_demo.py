@@ -55,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
         summary["characters"][f"humanoid{dof}"] = entry
         message(f"demo: wrote {path} ({dof} DOF, {entry['total_mass_kg']:.1f} kg, {entry['height_m']:.3f} m, "
                 f"check: {entry.get('check_errors', '-')} errors, {entry.get('check_warnings', '-')} warnings)")
+    summary["pose"] = _pose(out / "humanoid54.usda", out / "pose.usda")
+    failed |= summary["pose"]["status"] != "converged"
+    message(f"demo: posed humanoid54 (left hand reaching, both feet pinned): {summary['pose']['status']}, "
+            f"wrote {out / 'pose.usda'}")
     _write_json(out / "summary.json", summary)
     lines = [f"demo output in {out.resolve()}:"]
     lines += [f"  {name}: {e['dof']} DOF, {e['links']} links, {e['total_mass_kg']:.2f} kg, {e['height_m']:.3f} m"
@@ -62,6 +66,29 @@ def run(args: argparse.Namespace) -> int:
     lines.append(f"  summary: {out / 'summary.json'}")
     emit(args, summary, "\n".join(lines))
     return EXIT_FAILED if failed else 0
+
+
+def _pose(character_path: Path, layer_path: Path) -> dict[str, Any]:
+    """One-operation posing: the left hand reaches forward and down while both feet stay pinned."""
+    import numpy as np
+
+    from modan_usd.character.pinocchio_model import build_model, link_placements
+    from modan_usd.solvers.ik import Drag, Pin, Posture, solve_ik
+    from modan_usd.usd.character_reader import read_character
+    from modan_usd.usd.pose_io import write_poses
+    from modan_usd.usd.stage_io import open_edit_stage, save_edit_layer
+
+    stage = open_edit_stage(character_path, layer_path)
+    kin = build_model(read_character(stage))
+    q0 = kin.neutral()
+    hand = kin.character.index("LeftHand")
+    target = link_placements(kin, q0)[hand, :3, 3] + np.array([-0.25, -0.35, 0.35])
+    conditions = [Pin("LeftFoot"), Pin("RightFoot"), Drag("LeftHand", target, level=1), Posture("start", level=2)]
+    q, report = solve_ik(kin, q0, conditions)
+    write_poses(stage, kin, np.array([0.0]), q[None], key=True)
+    save_edit_layer(stage, layer_path, character_path)
+    return {"status": report.status.value, "iterations": report.iterations, "layer": layer_path.name,
+            "residuals_m": {r.label: r.position_error_m for r in report.residuals}}
 
 
 def _check(path: Path) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import uuid
 from pathlib import Path
 
 from pxr import Sdf, Usd, UsdGeom
@@ -111,6 +112,9 @@ def save_layer_atomic(layer: Sdf.Layer, path: str | os.PathLike[str]) -> Path:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
         os.replace(tmp, path)
+        registered = Sdf.Layer.Find(str(path))
+        if registered is not None:  # keep layers open in this process in step with the file
+            registered.Reload(True)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -155,9 +159,10 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
         if not any(Path(layer.ComputeAbsolutePath(p)).resolve() == input_path for p in layer.subLayerPaths):
             layer.subLayerPaths.append(relative)
     else:
-        # a layer with the final identifier, in memory only: relative sublayer paths resolve from its folder
-        layer = Sdf.Layer.FindOrOpen(str(layer_path.resolve())) or Sdf.Layer.New(
-            Sdf.FileFormat.FindByExtension(layer_path.suffix.lstrip(".")), str(layer_path.resolve()))
+        # in memory only, with an identifier in the layer's folder so relative sublayer paths resolve;
+        # a unique name keeps the layer registry free of a stale entry for the real path
+        anchor = folder / f".{layer_path.stem}.{uuid.uuid4().hex}{layer_path.suffix}"
+        layer = Sdf.Layer.New(Sdf.FileFormat.FindByExtension(layer_path.suffix.lstrip(".")), str(anchor))
         layer.subLayerPaths.append(relative)
     stage = Usd.Stage.Open(layer)
     stage.SetEditTarget(stage.GetRootLayer())

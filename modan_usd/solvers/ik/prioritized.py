@@ -1,0 +1,365 @@
+"""One prioritized SR-inverse step with the joint ranges held by clamping and re-solving.
+
+Level by level (highest first), the level's step is solved in the null space
+of the levels above (:mod:`~modan_usd.solvers.ik.sr_inverse`). The
+configuration it would reach is computed exactly (``pin.integrate``) and
+checked against the range box; every limit coordinate it would push out is
+clamped at its bound and the level is solved again, so that the other joints
+take over instead of the step being cut (Baerlocher & Boulic 2004). Clamps
+found at a level bind that level and the ones below, never those above.
+
+A clamp is a row ``L_i dq = bound_i - c_i`` (``L`` from
+:meth:`~modan_usd.solvers.ik.limits.JointLimits.rows`) placed above the
+level's own rows. When the level is the only one, the same clamp is applied
+more cheaply as a fixed column: a revolute joint's column is removed, and a
+spherical joint's three columns are first expressed in rotation-vector
+increments (``omega = Jr(c) du``, ``Jr`` the right Jacobian of SO(3), so that
+``dc = du`` exactly to first order) and the clamped components removed.
+
+Clamps are warm-started from the previous iteration (those still at their
+bounds; on a cold start, every coordinate resting at a bound) and released
+when their Lagrange multiplier says that the bound pulls rather than pushes,
+so a joint resting at its limit costs no extra solve per iteration and never
+sticks there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import lapack
+
+from modan_usd.solvers.ik.limits import JointLimits
+from modan_usd.solvers.ik.sr_inverse import DlsSolver, project_out
+
+# Coordinates further than this outside their range (rad) are clamped.
+LIMIT_SLACK = 1e-10
+# Multipliers below this (relative) do not release a clamp.
+RELEASE_TOLERANCE = 1e-12
+
+Clamps = dict[int, tuple[float, int]]  # limit coordinate -> (bound, level number)
+
+
+@dataclass
+class StepResult:
+    """What one step produced (mutable, internal).
+
+    Attributes:
+        q_trial: (nq,) configuration reached by the unscaled step.
+        c_trial: Its limit coordinates (``None`` without limits).
+        y: (nv,) step in weighted coordinates ``W^(1/2) dq``.
+        clamps: Clamps used (to warm-start the next step).
+        lambda2: Largest damping used, m^2.
+        parts: Each active level's contribution to ``y`` (they sum to ``y``); every
+            partial sum was checked against the joint ranges.
+    """
+
+    q_trial: np.ndarray
+    c_trial: np.ndarray | None
+    y: np.ndarray
+    clamps: Clamps
+    lambda2: float
+    parts: list[np.ndarray]
+
+
+class PrioritizedStep:
+    """The step of :mod:`~modan_usd.solvers.ik.prioritized` for one compiled problem."""
+
+    def __init__(self, model: pin.Model, winv_sqrt: np.ndarray, limits: JointLimits | None,
+                 level_numbers: tuple[int, ...], threshold: float, max_damping: float) -> None:
+        self.model = model
+        self.nv = int(model.nv)
+        self.winv = winv_sqrt
+        self.limits = limits
+        self.level_numbers = level_numbers
+        self.dls = [DlsSolver(threshold, max_damping) for _ in level_numbers]
+        self._clamp_dls = DlsSolver(threshold, max_damping)
+        self._max_rounds = 2 * (limits.size if limits is not None else 0) + 2
+        self._chord: tuple | None = None
+        self._winv_list = winv_sqrt.tolist()
+        self._keep = np.ones(self.nv)
+        if limits is not None:
+            self._low_tol = limits.low + 1e-9
+            self._high_tol = limits.high - 1e-9
+            self._lo = limits.low - LIMIT_SLACK
+            self._hi = limits.high + LIMIT_SLACK
+
+    # -- helpers -----------------------------------------------------------------------------------------------
+    def _trial(self, q: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        q_new = pin.integrate(self.model, q, self.winv * y)
+        return q_new, (self.limits.coordinates(q_new) if self.limits is not None else None)
+
+    def _new_violations(self, c_trial: np.ndarray, taken: dict, mine: dict) -> list[int]:
+        """Coordinates beyond their range by more than the slack and not clamped yet."""
+        out = (c_trial < self._lo) | (c_trial > self._hi)
+        if not out.any():
+            return []
+        return [i for i in np.flatnonzero(out).tolist() if i not in taken and i not in mine]
+
+    def _bound(self, i: int, c_trial: np.ndarray) -> float:
+        high = self.limits.high_list[i]  # type: ignore[union-attr]
+        return high if c_trial[i] > high else self.limits.low_list[i]  # type: ignore[union-attr]
+
+    # -- the step ----------------------------------------------------------------------------------------------
+    def step(self, q: np.ndarray, c: np.ndarray | None, mats: list[tuple[np.ndarray, np.ndarray] | None],
+             mu: float, warm: Clamps) -> StepResult:
+        """One step from ``q`` (limit coordinates ``c``), trust damping ``mu`` (m^2), warm clamps."""
+        active = [k for k, m in enumerate(mats) if m is not None]
+        self._chord = None
+        if len(active) == 1 and self.limits is not None:
+            return self._single_level(q, c, active[0], mats[active[0]], mu, warm)  # type: ignore[arg-type]
+        return self._levels(q, c, active, mats, mu, warm)
+
+    def _single_level(self, q: np.ndarray, c: np.ndarray, k: int, mat: tuple[np.ndarray, np.ndarray], mu: float,
+                      warm: Clamps) -> StepResult:
+        """Fast path for one level: clamps as fixed columns."""
+        A, e = mat
+        level = self.level_numbers[k]
+        dls = self.dls[k]
+        mine = {i: b for i, (b, lvl) in warm.items() if lvl == level}
+        if not warm:
+            mine = self._guess_clamps(c)
+        released: set[int] = set()
+        for _ in range(self._max_rounds):
+            fixed = None
+            if mine:
+                fixed = self._fix_columns(A, e, c, mine)
+                A2, e2, y_fix, cols, Af, sph, sides = fixed
+                y = dls.solve(A2, e2, mu)[0]
+                y[cols] = y_fix
+                for S, Jr in sph:
+                    y[S] = Jr.dot(y[S])
+            else:
+                y = dls.solve(A, e, mu)[0]
+            q_trial, c_trial = self._trial(q, y)
+            new = self._new_violations(c_trial, {}, mine)  # type: ignore[arg-type]
+            if new:
+                for i in new:
+                    mine[i] = self._bound(i, c_trial)  # type: ignore[arg-type]
+                continue
+            if fixed is not None:
+                g = Af.T.dot(A.dot(y) - e)
+                if dls.last_lambda2 > 0.0:
+                    g += dls.last_lambda2 * y_fix
+                free = [i for i, side, gi in zip(mine, sides, g.tolist(), strict=True)
+                        if side * gi > RELEASE_TOLERANCE and i not in released]
+                if free:
+                    for i in free:
+                        del mine[i]
+                        released.add(i)
+                    continue
+            break
+        self._chord = (k, A if fixed is None else fixed[0], None if fixed is None else (fixed[3], fixed[5]))
+        return StepResult(q_trial, c_trial, y, {i: (b, level) for i, b in mine.items()}, dls.last_lambda2, [y])
+
+    @property
+    def chord_level(self) -> int | None:
+        """Index of the level of the last step if it was a single-level one (see :meth:`chord`), else ``None``."""
+        return None if self._chord is None else self._chord[0]
+
+    def chord(self, e_new: np.ndarray) -> np.ndarray | None:
+        """A simplified-Newton correction of the last single-level step: same Jacobian, same factorization.
+
+        After the step ``y`` from ``q`` reached ``q (+) y`` with error ``e_new``,
+        ``y + chord(e_new)`` from ``q`` is the frozen-Jacobian Newton step that
+        also corrects most of the second-order error (the model's curvature,
+        e.g. a joint's rotation arcs), at the cost of one back-substitution.
+        Clamped coordinates do not move.
+
+        Returns:
+            (nv,) correction in weighted coordinates, or ``None`` when the last
+            step was not a single-level one or the rows changed.
+        """
+        if self._chord is None:
+            return None
+        k, A2, fixed = self._chord
+        if e_new.shape[0] != A2.shape[0]:
+            return None
+        delta = self.dls[k].resolve(A2, e_new)
+        if fixed is not None:
+            cols, sph = fixed
+            delta[cols] = 0.0
+            for S, Jr in sph:
+                delta[S] = Jr.dot(delta[S])
+        return delta
+
+    def _guess_clamps(self, c: np.ndarray) -> dict[int, float]:
+        """Cold start: every coordinate resting at a bound starts clamped there.
+
+        A guess of the active set (the multiplier test releases the ones the
+        solution pulls inwards), which saves a re-solve in the common case of
+        straight knees and elbows at rest.
+        """
+        limits = self.limits
+        at_low = c <= self._low_tol
+        at = np.flatnonzero(at_low | (c >= self._high_tol))
+        return {i: (limits.low_list[i] if at_low[i] else limits.high_list[i]) for i in at.tolist()}  # type: ignore
+
+    def _fix_columns(self, A: np.ndarray, e: np.ndarray, c: np.ndarray, mine: dict[int, float]) -> tuple:
+        """Fix the clamped coordinates' columns at their bounds.
+
+        Returns:
+            ``(A2, e2, y_fix, cols, Af, sph, sides)``: the reduced Jacobian and
+            error, the fixed weighted steps and their columns, the fixed columns
+            of the transformed Jacobian (for the multipliers), the spherical
+            joints expressed in rotation-vector increments ``(columns, Jr)``, and
+            +1 / -1 for an upper / lower bound per clamp.
+        """
+        limits = self.limits
+        first_list, size_list, v_list, high = limits.first_list, limits.size_list, limits.v_list, limits.high_list
+        winv = self._winv_list
+        keep = self._keep
+        keep.fill(1.0)
+        A2 = None
+        sph: list[tuple[slice, np.ndarray]] = []
+        seen: set[int] = set()
+        cols: list[int] = []
+        steps: list[float] = []
+        sides: list[float] = []
+        c_list = c.tolist()
+        for i, bound in mine.items():
+            col = v_list[i]
+            if size_list[i] == 3:
+                first = first_list[i]
+                if first not in seen:
+                    seen.add(first)
+                    start = i - (col - first)
+                    S = slice(first, first + 3)
+                    Jr = pin.Jexp3(c[start:start + 3])
+                    if A2 is None:
+                        A2 = A.copy()
+                    A2[:, S] = A[:, S].dot(Jr)
+                    sph.append((S, Jr))
+            w = winv[col]
+            cols.append(col)
+            steps.append((bound - c_list[i]) / w if w > 0.0 else 0.0)
+            sides.append(1.0 if bound >= high[i] else -1.0)
+        if A2 is None:
+            A2 = A
+        y_fix = np.array(steps)
+        Af = A2[:, cols]
+        e2 = e - Af.dot(y_fix)
+        keep[cols] = 0.0
+        return A2 * keep, e2, y_fix, cols, Af, sph, sides
+
+    def _levels(self, q: np.ndarray, c: np.ndarray | None, active: list[int],
+                mats: list[tuple[np.ndarray, np.ndarray] | None], mu: float, warm: Clamps) -> StepResult:
+        """General path: strict priorities, clamps as rows above the level that caused them."""
+        limits = self.limits
+        y = np.zeros(self.nv)
+        V: np.ndarray | None = None
+        clamps: Clamps = {}
+        lam2 = 0.0
+        q_trial, c_trial = q, c
+        parts: list[np.ndarray] = []
+        for k in active:
+            A, e = mats[k]  # type: ignore[misc]
+            last = k == active[-1]
+            level = self.level_numbers[k]
+            dls = self.dls[k]
+            mine = {i: b for i, (b, lvl) in warm.items() if lvl == level and i not in clamps}
+            released: set[int] = set()
+            for _ in range(self._max_rounds):
+                Vk, y_base, block = V, y, None
+                if mine:
+                    block = self._clamp_block(c, mine, y, V)  # type: ignore[arg-type]
+                    if block is not None:
+                        y_base = y + block[2]
+                        Vk = block[3] if V is None else np.vstack((V, block[3]))
+                yt, Bt = dls.solve(project_out(A, Vk), e - A @ y_base, mu, want_basis=not last)
+                y_try = y_base + yt
+                if limits is None:
+                    break
+                q_trial, c_trial = self._trial(q, y_try)
+                new = self._new_violations(c_trial, clamps, mine)  # type: ignore[arg-type]
+                if new:
+                    for i in new:
+                        mine[i] = self._bound(i, c_trial)  # type: ignore[arg-type]
+                    continue
+                if block is not None:
+                    free = [i for i in self._releasable(block, A, e, y_try, yt, dls.last_lambda2)
+                            if i not in released]
+                    if free:
+                        for i in free:
+                            del mine[i]
+                            released.add(i)
+                        continue
+                break
+            lam2 = max(lam2, dls.last_lambda2)
+            parts.append(y_try - y)
+            y = y_try
+            clamps.update({i: (b, level) for i, b in mine.items()})
+            if not last:
+                V = Bt if Vk is None else np.vstack((Vk, Bt))
+        if limits is None or not active:
+            q_trial, c_trial = self._trial(q, y)
+        return StepResult(q_trial, c_trial, y, clamps, lam2, parts)
+
+    def capped(self, parts: list[np.ndarray], max_step: float) -> tuple[np.ndarray, bool]:
+        """Scale a step so that no joint moves more than ``max_step``, the lowest levels first.
+
+        The level scales are non-increasing from the highest level down, so the
+        result is a convex combination of the start and the checked partial sums
+        (the linearised joint ranges still hold), and a lower level's long step
+        never shortens a higher level's.
+
+        Returns:
+            ``(y, scaled)``: the step in weighted coordinates and whether it changed.
+        """
+        winv = self.winv
+        total = np.zeros(self.nv)
+        alpha = 1.0
+        scaled = False
+        for part in parts:
+            b = winv * part
+            a_max = alpha
+            up = b > 0.0
+            down = b < 0.0
+            if up.any():
+                a_max = min(a_max, float(((max_step - total[up]) / b[up]).min()))
+            if down.any():
+                a_max = min(a_max, float(((max_step + total[down]) / -b[down]).min()))
+            a_max = max(a_max, 0.0)
+            if a_max < 1.0:
+                scaled = True
+            alpha = a_max
+            total += alpha * b
+        if not scaled:
+            return sum(parts[1:], parts[0].copy()) if parts else np.zeros(self.nv), False
+        return total / np.where(winv > 0.0, winv, 1.0), True
+
+    def _clamp_block(self, c: np.ndarray, mine: dict[int, float], y: np.ndarray,
+                     V: np.ndarray | None) -> tuple | None:
+        """Rows that hold clamped coordinates at their bounds, in the null space of the higher levels.
+
+        Returns:
+            ``(indices, rows, y_clamp, basis, sides)``, or ``None`` when no
+            clamped coordinate can move in that null space.
+        """
+        limits = self.limits
+        idx = np.fromiter(mine, dtype=int, count=len(mine))
+        bounds = np.fromiter(mine.values(), dtype=float, count=len(mine))
+        Lw = limits.rows(c, idx, self.nv) * self.winv  # type: ignore[union-attr]
+        Lt = project_out(Lw, V)
+        if V is not None:
+            keep = np.einsum("ij,ij->i", Lt, Lt) > 1e-12 * np.einsum("ij,ij->i", Lw, Lw) + 1e-24
+            if not keep.all():
+                if not keep.any():
+                    return None
+                idx, bounds, Lw, Lt = idx[keep], bounds[keep], Lw[keep], Lt[keep]
+        target = bounds - c[idx] - Lw @ y
+        yc, Bc = self._clamp_dls.solve(Lt, target, 0.0, want_basis=True, estimate=V is not None)
+        sides = np.where(bounds >= limits.high[idx], 1.0, -1.0)  # type: ignore[union-attr]
+        return idx, Lt, yc, Bc, sides
+
+    def _releasable(self, block: tuple, A: np.ndarray, e: np.ndarray, y: np.ndarray, yt: np.ndarray,
+                    lam2: float) -> list[int]:
+        """Clamped coordinates whose bound pulls instead of pushes (wrong-signed multiplier)."""
+        idx, Lt, _, _, sides = block
+        g = A.T @ (A @ y - e)
+        if lam2 > 0.0:
+            g += lam2 * yt
+        nu = lapack.dpotrs(self._clamp_dls.last_chol, Lt @ g, lower=1)[0]  # minus the multipliers
+        return [int(i) for i in idx[sides * nu > RELEASE_TOLERANCE]]

@@ -78,7 +78,7 @@ def test_generalized_forces_match_rnea_with_external_forces(kin54):
 def test_contacts_become_optimizer_constraints(kin54):
     scene = build_scene(kin54)
     q = kin54.neutral()
-    q[1] = 0.021  # the builder's feet sink 21 mm at rest: stand them on the ground
+    # the builder's feet rest on the ground (soles at y = 0)
     contacts, _ = query_motion(scene, np.tile(q, (3, 1)), 0.01)
     R, p = batch_link_frames(kin54, np.tile(q, (3, 1)))
     constraints = contacts_to_constraints(contacts, R, p, friction=0.7)

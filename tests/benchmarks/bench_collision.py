@@ -53,7 +53,7 @@ def posed_clip(kin, frames: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     t = np.arange(frames) / 30.0
     Q = np.tile(kin.neutral(), (frames, 1))
-    Q[:, 1] = 0.0211 + 0.003 * np.sin(2 * np.pi * 0.5 * t)  # the builder's feet sink 21 mm at rest
+    Q[:, 1] = 0.003 * np.sin(2 * np.pi * 0.5 * t)  # feet bob 3 mm about the ground
     for i, link in enumerate(kin.character.links):
         if link.joint_type != "spherical" or "Foot" in link.name:
             continue

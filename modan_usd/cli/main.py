@@ -24,6 +24,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "modan_usd.cli.cmd_rig",
     "modan_usd.cli.cmd_preset",
     "modan_usd.cli.cmd_collide",
+    "modan_usd.cli.cmd_view",
 )
 
 

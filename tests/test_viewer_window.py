@@ -1,0 +1,199 @@
+"""``modan view`` in a real window under Xvfb: a screenshot of the character, a scripted drag, a recording.
+
+Skips cleanly when neither ``xvfb-run`` nor a display is available. The
+scripted input (``--script``) goes through ImGui's io in the viewer's own
+process, so it has no timing races.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_render_support import humanoid_stage, save
+
+pytest.importorskip("moderngl")
+pytest.importorskip("imgui_bundle")
+oiio = pytest.importorskip("OpenImageIO")
+
+FEET = ("LeftFoot", "RightFoot")
+BACKGROUND_SRGB = np.array([60, 63, 68])  # the renderer's linear (0.045, 0.05, 0.06) as sRGB, about
+
+
+def _launcher() -> list[str]:
+    if shutil.which("xvfb-run") and shutil.which("Xvfb"):
+        return ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24"]
+    if os.environ.get("DISPLAY"):
+        return []
+    pytest.skip("no Xvfb (apt-get install xvfb xauth) and no DISPLAY")
+
+
+def view(*args, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}  # egl breaks imgui-bundle's GLFW
+    cmd = [*_launcher(), sys.executable, "-m", "modan_usd.cli.main", "view", *map(str, args)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def sha(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    stage, _ = humanoid_stage(54, frames=24)
+    return save(stage, tmp_path_factory.mktemp("window") / "walk.usda")
+
+
+def _pixels(path) -> np.ndarray:
+    buf = oiio.ImageBuf(str(path))
+    spec = buf.spec()
+    return np.asarray(buf.get_pixels(oiio.UINT8)).reshape(spec.height, spec.width, spec.nchannels)
+
+
+def test_screenshot_shows_the_character_in_the_viewport(walk, tmp_path):
+    shot = tmp_path / "out.png"
+    result = view(walk, "--frames", 30, "--screenshot", shot)
+    assert result.returncode == 0, result.stderr
+    img = _pixels(shot)
+    assert img.shape[:2] == (720, 1280)
+    viewport = img[20:600, 20:900, :3].astype(int)
+    clay = (viewport.min(axis=2) > 120)  # the light clay body, far from the dark background and grid
+    assert clay.mean() > 0.02, f"only {clay.mean():.2%} character pixels"
+    side = img[20:400, 960:1260, :3].astype(int)
+    assert (np.abs(side - side[0, 0]).sum(axis=2) > 60).mean() > 0.01  # the panels' text
+    assert not (tmp_path / "walk_recording.usda").exists()  # nothing saved without a save
+
+
+def test_scripted_drag_moves_the_hand_with_both_feet_pinned(walk, tmp_path):
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    before = sha(walk)
+    layer = tmp_path / "edit.usda"
+    script = [{"at": 3, "mouse_to_link": "LeftFoot"}, {"at": 4, "key": "p"},
+              {"at": 6, "mouse_to_link": "RightFoot"}, {"at": 7, "key": "p"},
+              {"at": 9, "mouse_to_link": "RightHand"}, {"at": 10, "press": 0},
+              *({"at": 11 + k, "mouse_by": [6, -8]} for k in range(6)),
+              {"at": 19, "release": 0}, {"at": 21, "action": "save"}]
+    (tmp_path / "drag.json").write_text(json.dumps(script))
+    result = view(walk, "--layer", layer, "--frames", 24, "--script", tmp_path / "drag.json")
+    assert result.returncode == 0, result.stderr
+    assert sha(walk) == before and layer.exists()
+    doc = Document(walk)
+    _, Q = read_motion(open_stage(layer), doc.kin, doc.frames)
+    p0, p = doc.link_positions(doc.base_Q[0]), doc.link_positions(Q[0])
+    names = list(doc.link_names)
+    assert np.linalg.norm(p[names.index("RightHand")] - p0[names.index("RightHand")]) > 0.05
+    for foot in FEET:
+        assert np.abs(p[names.index(foot)] - p0[names.index(foot)]).max() < 1e-4
+    np.testing.assert_allclose(Q[1:], doc.base_Q[1:], atol=1e-5)  # only the frame shown was edited
+
+
+def test_recording_while_playing_covers_the_played_span(walk, tmp_path):
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    before = sha(walk)
+    layer = tmp_path / "rec.usda"
+    # 30 drawn frames per second at 24 time codes per second: 0.8 time codes per drawn frame
+    script = [{"at": 2, "action": "record"}, {"at": 3, "mouse_to_link": "RightHand"},
+              {"at": 4, "action": "play"}, {"at": 5, "press": 0},
+              *({"at": 6 + k, "mouse_by": [2, -3]} for k in range(10)),
+              {"at": 16, "release": 0}, {"at": 17, "action": "play"}, {"at": 19, "action": "save"}]
+    (tmp_path / "rec.json").write_text(json.dumps(script))
+    result = view(walk, "--layer", layer, "--frames", 22, "--script", tmp_path / "rec.json")
+    assert result.returncode == 0, result.stderr
+    assert sha(walk) == before
+    doc = Document(walk)
+    _, Q = read_motion(open_stage(layer), doc.kin, doc.frames)
+    changed = np.flatnonzero(np.abs(Q - doc.base_Q).max(axis=1) > 1e-4)
+    assert changed.size >= 5, changed  # one pose per played frame of the drag
+    assert np.all(np.diff(changed) <= 2)  # a contiguous played span (0.8 time codes per drawn frame)
+
+
+def test_unsaved_edits_are_autosaved_on_quit(walk, tmp_path):
+    before = sha(walk)
+    layer = tmp_path / "edit.usda"
+    script = [{"at": 3, "mouse_to_link": "LeftForeArm"}, {"at": 4, "press": 0},
+              *({"at": 5 + k, "mouse_by": [-5, -5]} for k in range(4)), {"at": 10, "release": 0}]
+    (tmp_path / "s.json").write_text(json.dumps(script))
+    result = view(walk, "--layer", layer, "--frames", 12, "--script", tmp_path / "s.json")
+    assert result.returncode == 0, result.stderr
+    autosave = tmp_path / ".edit.autosave.usda"
+    assert not layer.exists() and autosave.exists() and str(autosave) in result.stderr
+    assert sha(walk) == before
+
+
+def test_a_stage_without_a_character_opens_and_says_so(tmp_path):
+    from modan_usd.usd.stage_io import new_stage, save_stage_as
+
+    stage = new_stage()
+    stage.DefinePrim("/World", "Xform")
+    path = save_stage_as(stage, tmp_path / "empty.usda")
+    result = view(path, "--frames", 5, "--screenshot", tmp_path / "e.png")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "e.png").exists()
+
+
+def test_bad_input_is_one_line(walk, tmp_path):
+    from cli_helpers import assert_one_line_error
+
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    for args in (["--screenshot", tmp_path / "x.png"], ["--frames", "0"], ["--frames", "3", "--screenshot", "x.jpg"]):
+        result = subprocess.run([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk), *map(str, args)],
+                                capture_output=True, text=True, env=env, timeout=60)
+        assert_one_line_error(result)
+    result = subprocess.run([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk)], capture_output=True,
+                            text=True, env=env, timeout=60)
+    assert_one_line_error(result)
+    assert "xvfb-run" in result.stderr
+
+
+def test_real_x_input_orbits_the_camera(walk, tmp_path):
+    """xdotool against Xvfb: a left drag on empty space turns the view (input through GLFW, not a script)."""
+    if not (shutil.which("Xvfb") and shutil.which("xdotool")):
+        pytest.skip("needs Xvfb and xdotool (apt-get install xvfb xdotool)")
+    env = {k: v for k, v in os.environ.items() if k != "PYOPENGL_PLATFORM"}
+    display = f":{170 + os.getpid() % 50}"
+    xvfb = subprocess.Popen(["Xvfb", display, "-screen", "0", "1280x800x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        socket = Path(f"/tmp/.X11-unix/X{display[1:]}")
+        for _ in range(100):  # Xvfb is ready when its socket exists
+            if socket.exists() or xvfb.poll() is not None:
+                break
+            time.sleep(0.05)
+        if not socket.exists():
+            pytest.skip(f"Xvfb did not start on {display}")
+        env["DISPLAY"] = display
+        shots = {}
+        for name, orbit in (("still", False), ("orbit", True)):
+            shot = tmp_path / f"{name}.png"
+            proc = subprocess.Popen([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk), "--frames", "150",
+                                     "--screenshot", str(shot)], env=env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
+            if orbit:
+                win = subprocess.run(["xdotool", "search", "--sync", "--name", "modan view"], env=env,
+                                     capture_output=True, text=True, timeout=60).stdout.split()[0]
+                xdo = ["xdotool", "mousemove", "--window", win, "60", "60", "sleep", "0.3", "mousedown", "1"]
+                for k in range(1, 13):
+                    xdo += ["mousemove", "--window", win, str(60 + 20 * k), "60", "sleep", "0.05"]
+                subprocess.run([*xdo, "mouseup", "1"], env=env, timeout=60, check=True)
+            _, err = proc.communicate(timeout=120)
+            assert proc.returncode == 0, err
+            shots[name] = _pixels(shot)[20:600, 20:900, :3].astype(int)
+        changed = (np.abs(shots["orbit"] - shots["still"]).sum(axis=2) > 40).mean()
+        assert changed > 0.01, f"only {changed:.2%} of the viewport changed"
+    finally:
+        xvfb.terminate()
+        xvfb.wait(timeout=10)

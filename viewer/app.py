@@ -1,0 +1,375 @@
+"""``modan view``: the interactive window (imgui-bundle's immapp with moderngl in the same GL context).
+
+:class:`App` wires the :class:`~modan_usd_viewer.state.Document` and
+:class:`~modan_usd_viewer.state.ViewerState` to the panels of
+:mod:`modan_usd_viewer.panels` and the :class:`~modan_usd_viewer.viewport.Viewport`.
+``moderngl.create_context()`` runs in hello_imgui's ``post_init`` (the GL
+context exists then); screenshots are read from the window framebuffer in
+``before_swap`` (after which ``ctx.error`` is cleared, see DESIGN.md).
+With ``frames`` set the app runs that many frames with a fixed time step and
+no ini file, then writes the screenshot and exits (tests, headless checks).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import moderngl
+import numpy as np
+from imgui_bundle import hello_imgui, imgui, immapp
+
+from modan_usd_viewer import panels, picking
+from modan_usd_viewer.recording import write_times
+from modan_usd_viewer.state import Document, PoseDrag, ViewerState, advance_time, point_on_view_plane
+from modan_usd_viewer.viewport import EditableScene, Viewport, local_transforms_of_q, skeleton_of
+
+SIDE_WIDTH = 330
+TIMELINE_HEIGHT = 64
+FIXED_DT_S = 1.0 / 30.0
+AUTOSAVE_S = 30.0
+
+
+class App:
+    """The running viewer.
+
+    Args:
+        doc: The document to edit.
+        frames: Run this many frames, then exit (None: until the window closes).
+        screenshot: PNG written from the last frame (with ``frames``).
+        size: Window size, px.
+        play: Start playing.
+        script: Input events to replay (see :meth:`replay`).
+    """
+
+    def __init__(self, doc: Document, *, frames: int | None = None, screenshot: str | os.PathLike[str] | None = None,
+                 size: tuple[int, int] = (1280, 720), play: bool = False,
+                 script: list[dict[str, Any]] | None = None) -> None:
+        self.doc = doc
+        self.script = sorted(script or [], key=lambda e: int(e.get("at", 0)))
+        self.view_origin = (0.0, 0.0)
+        self._mouse = (0.0, 0.0)
+        self.frames, self.size = frames, size
+        self.screenshot = Path(screenshot) if screenshot else None
+        self.state = ViewerState(time=doc.start, start=doc.start, end=doc.end, fps=doc.fps, playing=play)
+        self.state.status = doc.problem or f"{doc.stage_path.name}: {len(doc.link_names)} links"
+        self.ctx: Any = None
+        self.viewport: Any = None
+        self.drag: PoseDrag | None = None
+        self.grab_m = np.zeros(3)
+        self.mouse_mode: str | None = None
+        self.live_q: np.ndarray | None = None
+        self._shown_q: np.ndarray | None = None
+        self.recording_drag = False
+        self.error: str | None = None
+        self.messages: list[str] = []
+        self._last_autosave = time.monotonic()
+        self._build_scene()
+
+    # ------------------------------------------------------------------ scene
+
+    def _build_scene(self) -> None:
+        if self.doc.render_data is None:
+            from modan_usd.usd.render_io import read_stage_meta
+
+            self.scene = EditableScene(read_stage_meta(self.doc.edit_stage), (), ())
+            self.skeleton, self.joint_of_link, self._link_of_joint = -1, {}, {}
+            return
+        self.scene = EditableScene.from_render_data(self.doc.render_data)
+        self.skeleton, self.joint_of_link, self._link_of_joint = -1, {}, {}
+        if self.doc.kin is None:
+            return
+        try:
+            self.skeleton, link_joint = skeleton_of(self.scene, tuple(lk.joint_path for lk in self.doc.character.links))
+        except LookupError as exc:
+            self.doc.problem, self.doc.kin = str(exc), None
+            return
+        self.link_joint = link_joint
+        self.joint_of_link = {n: int(j) for n, j in zip(self.doc.link_names, link_joint, strict=True)}
+        self._link_of_joint = {j: n for n, j in self.joint_of_link.items()}
+
+    def link_of_id(self, link_id: int) -> str | None:
+        """The link name of a picking id (None: background, props, or another skeleton)."""
+        hit = picking.decode(link_id)
+        if hit is None or hit[0] != self.skeleton:
+            return None
+        return self._link_of_joint.get(hit[1])
+
+    def update_live_pose(self) -> None:
+        """Show the dragged pose (if any) instead of the stage's."""
+        if self.live_q is None or self.doc.kin is None:
+            if self.scene.live is not None:
+                self.scene.live = None
+        elif self.live_q is not self._shown_q:
+            self._shown_q = self.live_q
+            self.scene.live = (self.skeleton, local_transforms_of_q(self.doc.kin, self.scene, self.skeleton,
+                                                                    self.link_joint, self.live_q))
+
+    def frame_all(self) -> None:
+        """Fit the camera to the character over the whole range."""
+        lo, hi = self.scene.bounds(np.array([self.doc.start, self.doc.end]))
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            lo, hi = -np.ones(3), np.ones(3)
+        w, h = self.viewport.size if self.viewport is not None else self.size
+        self.state.camera.up_axis = self.scene.up_axis
+        self.state.camera.frame(lo, hi, w / max(h, 1))
+
+    # ------------------------------------------------------------------ actions
+
+    def toggle_play(self) -> None:
+        """Play or pause (playing from the end restarts at the start)."""
+        s = self.state
+        if not s.playing and s.time >= s.end and not s.loop:
+            s.time = s.start
+        s.playing = not s.playing
+
+    def begin_drag(self, link: str, camera: Any, x: float, y: float) -> None:
+        """Grab a link at the mouse: start the IK drag (and a recording span while recording and playing)."""
+        if self.doc.kin is None:
+            return
+        s, rec = self.state, self.doc.recording
+        self.recording_drag = s.recording and s.playing
+        if not self.recording_drag:
+            s.playing = False
+            s.time = rec.snap(s.time)
+        q0 = self.doc.current_q(s.time)
+        self.drag = PoseDrag(self.doc.kin, q0, link, s.pins)
+        w, h = self.viewport.size
+        self.grab_m = point_on_view_plane(camera, w, h, x, y, self.drag.start_m)
+        self.live_q = q0
+        if self.recording_drag:
+            rec.begin(label=link)
+        s.status = f"dragging {link}" + (" (recording)" if self.recording_drag else "")
+
+    def drag_to(self, offset_m: np.ndarray, *, moved: bool) -> None:
+        """Mouse held: solve for the new target (every frame while recording, else when the mouse moved)."""
+        assert self.drag is not None
+        s, rec = self.state, self.doc.recording
+        if self.recording_drag and s.playing:
+            self.live_q = self.drag.solve_over(self.doc.base_q(s.time), offset_m)
+            rec.add(s.time, self.live_q)
+        elif moved and not self.recording_drag:
+            self.live_q = self.drag.move(self.drag.start_m + offset_m)
+
+    def end_drag(self) -> None:
+        """Release: commit the recorded span (or the still pose) into the edit layer."""
+        drag, rec = self.drag, self.doc.recording
+        self.drag = None
+        if drag is None:
+            return
+        if not self.recording_drag:
+            rec.begin(label=drag.link)
+            if self.live_q is not None:
+                rec.add(self.state.time, self.live_q)
+        span = rec.end()
+        self.live_q, self.recording_drag = None, False
+        if span is None:
+            self.state.status = "nothing recorded"
+            return
+        write_times(self.doc.edit_stage, self.doc.kin, rec, span.times)
+        self.doc.dirty = True
+        self._refresh()
+        first, last = span.times[0], span.times[-1]
+        self.state.status = f"{drag.link}: {len(span.poses)} frame(s) {first:g}..{last:g} into the layer"
+
+    def _refresh(self) -> None:
+        self.doc.reread_render_data()
+        overlays = self.scene.overlays
+        self._build_scene()
+        self.scene.overlays = overlays
+
+    def undo(self) -> None:
+        """Undo the last recorded span (its frames get the poses under it back)."""
+        span = self.doc.recording.undo()
+        if span is None:
+            self.state.status = "nothing to undo"
+            return
+        write_times(self.doc.edit_stage, self.doc.kin, self.doc.recording, span.times)
+        self.doc.dirty = True
+        self._refresh()
+        self.state.status = f"undid {span.label} ({len(span.poses)} frames)"
+
+    def redo(self) -> None:
+        """Redo the last undone span."""
+        span = self.doc.recording.redo()
+        if span is None:
+            self.state.status = "nothing to redo"
+            return
+        write_times(self.doc.edit_stage, self.doc.kin, self.doc.recording, span.times)
+        self.doc.dirty = True
+        self._refresh()
+        self.state.status = f"redid {span.label}"
+
+    def save(self) -> None:
+        """Save the edit layer atomically."""
+        try:
+            self.state.status = f"saved {self.doc.save()}"
+        except Exception as exc:  # a read-only folder, a full disk: say so, keep the edits
+            self.state.status = f"save failed: {exc}"
+
+    # ------------------------------------------------------------------ scripted input
+
+    def link_pixel(self, link: str) -> tuple[float, float]:
+        """Window coordinates of a visible pixel of a link (its id pixel nearest their centroid).
+
+        Raises:
+            LookupError: When the link shows no pixel in the viewport.
+        """
+        j = self.joint_of_link.get(link)
+        w, h = self.viewport.size
+        ids = np.frombuffer(self.viewport.id_fbo.read(components=1, dtype="u4"), dtype=np.uint32).reshape(h, w)
+        rows, cols = np.nonzero(ids == picking.encode(self.skeleton, j)) if j is not None else ((), ())
+        if len(rows) == 0:
+            raise LookupError(f"link '{link}' is not visible in the viewport")
+        k = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
+        return self.view_origin[0] + cols[k] + 0.5, self.view_origin[1] + rows[k] + 0.5
+
+    def replay(self) -> None:
+        """Feed this frame's scripted events to ImGui's io (called before each new frame).
+
+        Events (JSON objects, ``at`` = frame number): ``{"mouse_to_link": NAME}``,
+        ``{"mouse_to": [x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"press": BUTTON}``,
+        ``{"release": BUTTON}``, ``{"key": "p"}`` (pressed this frame, released the
+        next) and ``{"action": "play" | "record" | "undo" | "redo" | "save"}``.
+        """
+        io = imgui.get_io()
+        while self.script and int(self.script[0].get("at", 0)) <= self.state.frame:
+            event = self.script.pop(0)
+            if "mouse_to_link" in event:
+                self._mouse = self.link_pixel(event["mouse_to_link"])
+            if "mouse_to" in event:
+                self._mouse = (float(event["mouse_to"][0]), float(event["mouse_to"][1]))
+            if "mouse_by" in event:
+                self._mouse = (self._mouse[0] + float(event["mouse_by"][0]),
+                               self._mouse[1] + float(event["mouse_by"][1]))
+            io.add_mouse_pos_event(*self._mouse)
+            if "press" in event:
+                io.add_mouse_button_event(int(event["press"]), True)
+            if "release" in event:
+                io.add_mouse_button_event(int(event["release"]), False)
+            if "key" in event:
+                key = getattr(imgui.Key, str(event["key"]).lower())
+                io.add_key_event(key, True)
+                self.script.insert(0, {"at": self.state.frame + 1, "key_up": event["key"]})
+            if "key_up" in event:
+                io.add_key_event(getattr(imgui.Key, str(event["key_up"]).lower()), False)
+            action = event.get("action")
+            if action == "play":
+                self.toggle_play()
+            elif action == "record":
+                self.state.recording = not self.state.recording
+            elif action in ("undo", "redo", "save"):
+                getattr(self, action)()
+
+    # ------------------------------------------------------------------ callbacks
+
+    def post_init(self) -> None:
+        """Make the moderngl context on hello_imgui's GL context."""
+        self.ctx = moderngl.create_context()
+        w, h = self.size
+        self.viewport = Viewport(self.ctx, w - SIDE_WIDTH - 24, h - TIMELINE_HEIGHT - 24)
+        self.frame_all()
+
+    def gui(self) -> None:
+        """One frame of every panel."""
+        s = self.state
+        dt = FIXED_DT_S if self.frames is not None else imgui.get_io().delta_time
+        if s.playing:
+            s.time, s.playing = advance_time(s.time, dt, s.fps, s.start, s.end, s.loop)
+        panels.handle_keys(self)
+        self._autosave_tick()
+        avail = imgui.get_content_region_avail()
+        view_w, view_h = avail.x - SIDE_WIDTH - 8, avail.y - TIMELINE_HEIGHT
+        imgui.begin_child("viewport", imgui.ImVec2(view_w, view_h), imgui.ChildFlags_.none,
+                          imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse)
+        inner = imgui.get_content_region_avail()
+        panels.viewport_panel(self, inner.x, inner.y)
+        imgui.end_child()
+        imgui.same_line()
+        imgui.begin_child("side", imgui.ImVec2(SIDE_WIDTH, view_h))
+        if imgui.collapsing_header("Recording", imgui.TreeNodeFlags_.default_open):
+            panels.recording_panel(self)
+        if imgui.collapsing_header("Pins", imgui.TreeNodeFlags_.default_open):
+            panels.pins_panel(self)
+        if imgui.collapsing_header("Attributes", imgui.TreeNodeFlags_.default_open):
+            panels.attribute_panel(self)
+        imgui.end_child()
+        panels.timeline_panel(self)
+        panels.status_line(self)
+        s.frame += 1
+        if self.frames is not None and s.frame >= self.frames:
+            hello_imgui.get_runner_params().app_shall_exit = True
+
+    def before_exit(self) -> None:
+        """Unsaved edits are never lost silently: write the autosave and say where it is."""
+        if self.doc.dirty and self.doc.kin is not None:
+            try:
+                path = self.doc.autosave()
+                self.messages.append(f"unsaved edits were written to {path}; save them with Save (Ctrl+S) "
+                                     f"or copy that file over {self.doc.layer_path}")
+            except Exception as exc:
+                self.messages.append(f"unsaved edits could not be autosaved: {exc}")
+
+    def _autosave_tick(self) -> None:
+        now = time.monotonic()
+        if self.doc.dirty and now - self._last_autosave >= AUTOSAVE_S and self.drag is None:
+            self._last_autosave = now
+            try:
+                self.doc.autosave()
+            except Exception as exc:
+                self.state.status = f"autosave failed: {exc}"
+
+    def before_swap(self) -> None:
+        """Write the screenshot of the last frame."""
+        if self.screenshot is None or self.frames is None or self.state.frame < self.frames:
+            return
+        try:
+            from modan_usd_viewer.images import write_image
+
+            _, _, w, h = self.ctx.screen.viewport
+            data = self.ctx.screen.read(viewport=(0, 0, w, h), components=3)
+            pixels = np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
+            write_image(self.screenshot, pixels)
+        except Exception as exc:  # reported as the command's error after the window closes
+            self.error = f"could not write the screenshot '{self.screenshot}': {exc}"
+        finally:
+            _ = self.ctx.error  # reading the window framebuffer leaves GL_INVALID_OPERATION set
+        self.screenshot = None
+
+    def _pre_new_frame(self) -> None:
+        try:
+            self.replay()
+        except Exception as exc:  # a bad script ends the run with its message
+            self.error = f"--script: {exc}"
+            self.script = []
+            hello_imgui.get_runner_params().app_shall_exit = True
+
+    def run(self) -> None:
+        """Open the window and run until closed (or ``frames`` frames)."""
+        rp = hello_imgui.RunnerParams()
+        rp.app_window_params.window_title = f"modan view - {self.doc.stage_path.name}"
+        rp.app_window_params.window_geometry.size = self.size
+        rp.app_window_params.restore_previous_geometry = False
+        rp.imgui_window_params.default_imgui_window_type = (
+            hello_imgui.DefaultImGuiWindowType.provide_full_screen_window)
+        rp.ini_disable = True
+        rp.fps_idling.enable_idling = False
+        rp.renderer_backend_options.open_gl_options.anti_aliasing_samples = 0
+        rp.callbacks.post_init = self.post_init
+        rp.callbacks.show_gui = self.gui
+        rp.callbacks.before_swap = self.before_swap
+        rp.callbacks.before_exit = self.before_exit
+        if self.script:
+            rp.callbacks.pre_new_frame = self._pre_new_frame
+        immapp.run(rp)
+
+
+def run(stage: str | os.PathLike[str], *, layer: str | os.PathLike[str] | None = None, frames: int | None = None,
+        screenshot: str | os.PathLike[str] | None = None, size: tuple[int, int] = (1280, 720),
+        play: bool = False, script: list[dict[str, Any]] | None = None) -> App:
+    """Open the viewer on a stage (what ``modan view`` does) and return the app after the window closes."""
+    app = App(Document(stage, layer), frames=frames, screenshot=screenshot, size=size, play=play, script=script)
+    app.run()
+    return app

@@ -1,0 +1,399 @@
+"""The viewer's state and document, without a window: camera maths, time, selection, pins, drag-to-IK.
+
+:class:`ViewerState` is the one object every panel reads and writes
+(``docs/viewer.md``). :class:`Document` is the stage being edited: the edit
+(recording) layer composed over the input, the character, its kinematic
+model and the base motion sampled at every frame. It touches USD only
+through ``modan_usd.usd`` functions. :class:`PoseDrag` turns mouse moves
+into IK solves: a warm-started :class:`~modan_usd.solvers.ik.DragSession`
+for a still frame, or one solve per played frame (pins on their base-motion
+places, the rest of the body pulled towards the base pose) while recording.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from modan_usd.errors import ModanError
+from modan_usd_viewer.camera import UP_VECTORS, Camera, frame_bounds, look_at, perspective_window, view_projection
+from modan_usd_viewer.recording import RecordingSession, nearest_frame_index
+
+# --------------------------------------------------------------------------- camera
+
+
+@dataclass
+class OrbitCamera:
+    """A turntable camera around a target point (world metres).
+
+    Attributes:
+        target: (3,) point looked at, m.
+        distance_m: Distance from the target, m.
+        azimuth_deg: Turn about the up axis (0: looking at the character's front).
+        elevation_deg: Height above the horizon, degrees (clamped to +-89).
+        fov_y_deg: Vertical field of view, degrees.
+        up_axis: ``"Y"`` or ``"Z"``.
+    """
+
+    target: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    distance_m: float = 4.0
+    azimuth_deg: float = 30.0
+    elevation_deg: float = 12.0
+    fov_y_deg: float = 30.0
+    up_axis: str = "Y"
+
+    def _basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        up = UP_VECTORS[self.up_axis]
+        front = np.array([0.0, 0.0, 1.0]) if self.up_axis == "Y" else np.array([0.0, -1.0, 0.0])
+        return up, front, np.cross(up, front)
+
+    @property
+    def back(self) -> np.ndarray:
+        """Unit vector from the target towards the eye."""
+        up, front, side = self._basis()
+        az, el = math.radians(self.azimuth_deg), math.radians(self.elevation_deg)
+        return math.cos(el) * (math.cos(az) * front + math.sin(az) * side) + math.sin(el) * up
+
+    @property
+    def eye(self) -> np.ndarray:
+        """Eye position, m."""
+        return np.asarray(self.target, dtype=float) + self.distance_m * self.back
+
+    def camera(self, aspect: float) -> Camera:
+        """The :class:`~modan_usd_viewer.camera.Camera` for an image aspect ratio."""
+        T = look_at(self.eye, self.target, UP_VECTORS[self.up_axis])
+        near = max(0.01, 0.02 * self.distance_m)
+        return Camera(T, perspective_window(math.radians(self.fov_y_deg), aspect), near_m=near,
+                      far_m=max(100.0, 20.0 * self.distance_m))
+
+    def orbit(self, dx_px: float, dy_px: float, *, deg_per_px: float = 0.4) -> None:
+        """Turn by a mouse move (right: azimuth down, so the scene follows the mouse)."""
+        self.azimuth_deg = (self.azimuth_deg - deg_per_px * dx_px) % 360.0
+        self.elevation_deg = float(np.clip(self.elevation_deg + deg_per_px * dy_px, -89.0, 89.0))
+
+    def pan(self, dx_px: float, dy_px: float, height_px: float) -> None:
+        """Move the target in the view plane so the point under the mouse follows it."""
+        T = look_at(self.eye, self.target, UP_VECTORS[self.up_axis])
+        m_per_px = 2.0 * self.distance_m * math.tan(math.radians(self.fov_y_deg) / 2) / max(height_px, 1.0)
+        self.target = np.asarray(self.target, dtype=float) + m_per_px * (-dx_px * T[:3, 0] + dy_px * T[:3, 1])
+
+    def zoom(self, steps: float, *, factor: float = 1.15) -> None:
+        """Move closer (positive steps, a wheel notch each) or farther."""
+        self.distance_m = float(np.clip(self.distance_m / factor ** steps, 1e-3, 1e4))
+
+    def frame(self, lo: np.ndarray, hi: np.ndarray, aspect: float) -> None:
+        """Fit an axis-aligned box (same framing as ``modan render``), keeping the current angles."""
+        cam = frame_bounds(lo, hi, up_axis=self.up_axis, aspect=aspect, fov_y_deg=self.fov_y_deg,
+                           azimuth_deg=self.azimuth_deg, elevation_deg=self.elevation_deg)
+        self.target = 0.5 * (np.asarray(lo, dtype=float) + np.asarray(hi, dtype=float))
+        self.distance_m = float(np.linalg.norm(cam.eye_m - self.target))
+
+
+def pixel_ray(camera: Camera, width: int, height: int, x: float, y: float) -> tuple[np.ndarray, np.ndarray]:
+    """World ray through pixel ``(x, y)`` (from the top-left), for a camera conformed to the image.
+
+    Returns:
+        ``(origin, unit direction)``, m.
+    """
+    inv = np.linalg.inv(view_projection(camera))
+    ndc = np.array([2.0 * x / width - 1.0, 1.0 - 2.0 * y / height])
+    near = inv @ np.array([ndc[0], ndc[1], -1.0, 1.0])
+    far = inv @ np.array([ndc[0], ndc[1], 1.0, 1.0])
+    a, b = near[:3] / near[3], far[:3] / far[3]
+    d = b - a
+    return a, d / np.linalg.norm(d)
+
+
+def point_on_view_plane(camera: Camera, width: int, height: int, x: float, y: float,
+                        anchor: np.ndarray) -> np.ndarray:
+    """Where the ray through a pixel meets the plane through ``anchor`` facing the camera, m."""
+    origin, direction = pixel_ray(camera, width, height, x, y)
+    normal = -np.asarray(camera.T_world_cam)[:3, 2]  # the viewing direction
+    denom = float(direction @ normal)
+    if abs(denom) < 1e-12:
+        return np.asarray(anchor, dtype=float).copy()
+    s = float((np.asarray(anchor) - origin) @ normal) / denom
+    return origin + s * direction
+
+
+# --------------------------------------------------------------------------- time
+
+
+def advance_time(time: float, dt_s: float, fps: float, start: float, end: float, loop: bool) -> tuple[float, bool]:
+    """Playback: the time after ``dt_s`` seconds at ``fps`` time codes per second.
+
+    Returns:
+        ``(time, still_playing)``; without ``loop`` playback stops at ``end``.
+    """
+    t = time + dt_s * fps
+    if t <= end:
+        return t, True
+    if not loop or end <= start:
+        return end, False
+    return start + (t - start) % (end - start), True
+
+
+def step_frame(time: float, steps: int, start: float, end: float) -> float:
+    """The whole frame ``steps`` away from ``time`` (clamped to the range)."""
+    base = math.floor(time + 1e-9) if steps > 0 else math.ceil(time - 1e-9)
+    return float(np.clip(base + steps, start, end))
+
+
+# --------------------------------------------------------------------------- state
+
+
+@dataclass
+class ViewerState:
+    """Everything the panels show and change.
+
+    Attributes:
+        time: Current time code.
+        playing: Playback running.
+        loop: Wrap at the end of the range.
+        start: First time code.
+        end: Last time code.
+        fps: Time codes per second of the stage.
+        selection: Selected link name, or None.
+        hover: Link under the mouse, or None.
+        pins: Pinned link names.
+        recording: Record on (drags while playing become time samples).
+        camera: The viewport camera.
+        status: One line shown in the status bar.
+        frame: Frames drawn so far.
+        show_joints: Draw joint markers over the character.
+    """
+
+    time: float = 0.0
+    playing: bool = False
+    loop: bool = True
+    start: float = 0.0
+    end: float = 0.0
+    fps: float = 24.0
+    selection: str | None = None
+    hover: str | None = None
+    pins: set[str] = field(default_factory=set)
+    recording: bool = False
+    camera: OrbitCamera = field(default_factory=OrbitCamera)
+    status: str = ""
+    frame: int = 0
+    show_joints: bool = False
+
+    def toggle_pin(self, link: str | None) -> None:
+        """Pin or unpin a link (None: nothing)."""
+        if link is None:
+            return
+        self.pins.symmetric_difference_update({link})
+        self.status = f"{'pinned' if link in self.pins else 'unpinned'} {link}"
+
+
+# --------------------------------------------------------------------------- attribute rows
+
+
+def link_attribute_rows(link: Any) -> list[tuple[str, str]]:
+    """Label and value text of a link's MODAN attributes, with units (the attribute editor's rows)."""
+    rows = [("joint", f"{link.joint_type} ({link.dof} DOF)"), ("mass", f"{link.mass_kg:.4g} kg"),
+            ("centre of mass", " ".join(f"{v:+.3f}" for v in link.com_m) + " m"),
+            ("stiffness weight", f"{link.stiffness_weight:.4g}"), ("importance", f"{link.importance:.4g}"),
+            ("max torque", f"{link.max_torque_nm:.4g} N m")]
+    axes = ("x", "y", "z") if len(link.limit_low_rad) == 3 else ("angle",)
+    for name, lo, hi in zip(axes, link.limit_low_rad, link.limit_high_rad, strict=False):
+        rows.append((f"limit {name}", f"{math.degrees(lo):+.1f} .. {math.degrees(hi):+.1f} deg"))
+    if link.role:
+        rows.append(("role", link.role))
+    return rows
+
+
+# --------------------------------------------------------------------------- document
+
+
+def default_layer_path(stage_path: str | os.PathLike[str]) -> Path:
+    """``<stage>_recording.usda`` beside the stage."""
+    p = Path(stage_path)
+    return p.with_name(f"{p.stem}_recording.usda")
+
+
+class Document:
+    """The stage under edit: edit layer, character, kinematic model, base motion and recording.
+
+    Args:
+        stage_path: The input stage (never written).
+        layer_path: The edit/recording layer (created in memory when missing).
+
+    Attributes:
+        edit_stage: Stage on the edit layer (edit target) composing the input.
+        character: The character, or None when the stage has none (``problem`` says why).
+        kin: Its kinematic model (None without a character).
+        frames: (F,) every whole time code of the range; the base motion is sampled there.
+        base_Q: (F, nq) the base motion (the stage as opened, edit layer included) at ``frames``.
+        recording: The recorded spans over the base motion.
+        dirty: Unsaved edits exist.
+    """
+
+    def __init__(self, stage_path: str | os.PathLike[str], layer_path: str | os.PathLike[str] | None = None) -> None:
+        from modan_usd.character.pinocchio_model import build_model
+        from modan_usd.usd.character_reader import read_character
+        from modan_usd.usd.motion_io import read_motion
+        from modan_usd.usd.render_io import read_render_data
+        from modan_usd.usd.stage_io import open_edit_stage
+
+        self.stage_path = Path(stage_path)
+        self.layer_path = Path(layer_path) if layer_path else default_layer_path(stage_path)
+        self.edit_stage = open_edit_stage(self.stage_path, self.layer_path)
+        self.problem = ""
+        try:
+            self.render_data = read_render_data(self.edit_stage)
+            meta = self.render_data.meta
+        except ModanError as exc:  # nothing to draw: the window still opens and says so
+            from modan_usd.usd.render_io import read_stage_meta
+
+            self.render_data, meta = None, read_stage_meta(self.edit_stage)
+            self.problem = f"{self.stage_path.name} has nothing to draw ({str(exc).split(': ', 1)[-1]})"
+        self.start, self.end = float(meta.start_time), float(max(meta.end_time, meta.start_time))
+        self.fps = float(getattr(meta, "time_codes_per_second", 24.0) or 24.0)
+        self.frames = np.arange(math.ceil(self.start), math.floor(self.end) + 1, dtype=float)
+        if self.frames.size == 0:
+            self.frames = np.array([self.start])
+        self.character: Any = None
+        self.kin: Any = None
+        self.base_Q = np.zeros((len(self.frames), 0))
+        try:
+            if self.render_data is None:
+                raise ModanError("no meshes")
+            self.character = read_character(self.edit_stage)
+            self.kin = build_model(self.character)
+            _, self.base_Q = read_motion(self.edit_stage, self.kin, self.frames)
+        except ModanError as exc:
+            self.character, self.kin = None, None
+            self.problem = self.problem or f"no editable character: {exc}"
+        self.recording = RecordingSession(self.frames, self.base_Q)
+        self.dirty = False
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Link names in character order (empty without a character)."""
+        return tuple(link.name for link in self.character.links) if self.character is not None else ()
+
+    def link(self, name: str) -> Any:
+        """The character's link called ``name``."""
+        return self.character.links[self.link_names.index(name)]
+
+    def frame_index(self, time: float) -> int:
+        """Index in ``frames`` of the whole frame nearest ``time``."""
+        return nearest_frame_index(self.frames, time)
+
+    def base_q(self, time: float) -> np.ndarray:
+        """The base motion's pose at the frame nearest ``time``."""
+        return self.base_Q[self.frame_index(time)].copy()
+
+    def current_q(self, time: float) -> np.ndarray:
+        """The pose shown at the frame nearest ``time``: base motion with recorded spans on top."""
+        return self.recording.q_at(self.frames[self.frame_index(time)])
+
+    def link_positions(self, q: np.ndarray) -> np.ndarray:
+        """(n_links, 3) world joint positions of a pose, m."""
+        from modan_usd.character.pinocchio_model import link_placements
+
+        return link_placements(self.kin, q)[:, :3, 3]
+
+    def write_times(self, times: np.ndarray) -> None:
+        """Author the current poses at ``times`` into the edit layer (other samples kept)."""
+        from modan_usd.usd.pose_io import write_poses
+
+        times = np.asarray(times, dtype=float)
+        if times.size == 0:
+            return
+        Q = np.stack([self.recording.q_at(t) for t in times])
+        write_poses(self.edit_stage, self.kin, times, Q)
+        self.dirty = True
+
+    def reread_render_data(self) -> Any:
+        """The edit stage's render data again (after writing poses)."""
+        from modan_usd.usd.render_io import read_render_data
+
+        self.render_data = read_render_data(self.edit_stage)
+        return self.render_data
+
+    def autosave_path(self) -> Path:
+        """Where unsaved edits go on quit and every 30 s: ``.<layer>.autosave.usda`` beside the layer."""
+        return self.layer_path.with_name(f".{self.layer_path.stem}.autosave{self.layer_path.suffix}")
+
+    def autosave(self) -> Path:
+        """Write the edit layer to :meth:`autosave_path` (the layer itself and ``dirty`` stay as they are)."""
+        from modan_usd.usd.stage_io import save_edit_layer
+
+        return save_edit_layer(self.edit_stage, self.autosave_path(), self.stage_path)
+
+    def save(self) -> Path:
+        """Write the edit layer atomically (the input's layers are never written)."""
+        from modan_usd.usd.stage_io import save_edit_layer
+
+        path = save_edit_layer(self.edit_stage, self.layer_path, self.stage_path)
+        self.dirty = False
+        return path
+
+
+# --------------------------------------------------------------------------- drag to IK
+
+
+class PoseDrag:
+    """A mouse drag of one link, solved by the IK on every move, pinned links held.
+
+    Still frame: a warm-started :class:`~modan_usd.solvers.ik.DragSession`
+    from ``q0`` (pins stay where they are in ``q0``). Recording: call
+    :meth:`solve_over` with each played frame's base pose instead; pins then
+    hold their places in that pose and a :class:`~modan_usd.solvers.ik.Posture`
+    pulls the other joints towards it, so the body follows the base motion.
+
+    Args:
+        kin: The kinematic model.
+        q0: (nq,) pose at the start of the drag.
+        link: The dragged link.
+        pins: Pinned links (the dragged link itself is left free).
+        options: IK options (default: at most 20 iterations per move).
+    """
+
+    def __init__(self, kin: Any, q0: np.ndarray, link: str, pins: Iterable[str], options: Any = None) -> None:
+        from modan_usd.character.pinocchio_model import link_placements
+        from modan_usd.solvers.ik import Drag, DragSession, IkOptions, Pin
+
+        self.kin, self.link = kin, link
+        self.pins = tuple(p for p in pins if p != link)
+        self.options = options or IkOptions(max_iterations=20)
+        names = [lk.name for lk in kin.character.links]
+        self.index = names.index(link)
+        self._data = kin.create_data()  # one Pinocchio workspace for every placement query of the drag
+        self.start_m = link_placements(kin, q0, self._data)[self.index, :3, 3].copy()
+        self.session = DragSession(kin, q0, [*(Pin(p) for p in self.pins), Drag(link, p_world_target_m=self.start_m)],
+                                   self.options)
+        self.q = np.asarray(q0, dtype=float).copy()
+        self.report: Any = None
+
+    def move(self, p_world_target_m: np.ndarray) -> np.ndarray:
+        """Still frame: move the target and solve from the last pose; returns the new pose."""
+        self.q, self.report = self.session.move(np.asarray(p_world_target_m, dtype=float))
+        return self.q
+
+    def solve_over(self, q_base: np.ndarray, offset_m: np.ndarray) -> np.ndarray:
+        """Recording: the pose at a played frame, the link moved by ``offset_m`` from its base place.
+
+        Args:
+            q_base: (nq,) the base motion at this frame.
+            offset_m: (3,) where the mouse has moved the link relative to the grab, m.
+
+        Returns:
+            (nq,) the pose with the pins at their base places and the posture towards ``q_base``.
+        """
+        from modan_usd.character.pinocchio_model import link_placements
+        from modan_usd.solvers.ik import Drag, Pin, Posture, solve_ik
+
+        p_base = link_placements(self.kin, q_base, self._data)[self.index, :3, 3]
+        conditions = [*(Pin(p) for p in self.pins), Drag(self.link, p_world_target_m=p_base + offset_m),
+                      Posture(reference=np.asarray(q_base, dtype=float))]
+        self.q, self.report = solve_ik(self.kin, q_base, conditions, self.options)
+        return self.q

@@ -21,6 +21,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "modan_usd.cli.cmd_render",
     "modan_usd.cli.cmd_check",
     "modan_usd.cli.cmd_pose",
+    "modan_usd.cli.cmd_motion",
     "modan_usd.cli.cmd_rig",
     "modan_usd.cli.cmd_preset",
     "modan_usd.cli.cmd_collide",

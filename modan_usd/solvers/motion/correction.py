@@ -1,0 +1,84 @@
+"""The acceleration correction of one pass: forward dynamics where the forces are given.
+
+With ``Delta`` the unexplained generalized force (:mod:`.evaluation`), the
+feasible accelerations are those for which the root rows are explained by the
+contact forces and no joint needs more than its limit, while the planted
+contact points stay still (``J_p a + Jdot_p v = 0``, kept by ``J_p da = 0``).
+Two readings of "forward dynamics of the feasible forces":
+
+* ``forward``: every coordinate's force is given (joint torques as computed,
+  clipped): ``M da = -Delta + J_p^T lambda``, ``J_p da = 0``; without planted
+  points ``da = -M^-1 Delta``, exactly ABA's answer.
+* ``hybrid`` (default): forward dynamics only for the coordinates whose force
+  is fixed by the physics - the unactuated root and joints at their torque
+  limit - and inverse dynamics for the others (their torques follow, as the
+  next pass recomputes them), the hybrid dynamics of Featherstone. With
+  ``C`` the rows of ``M`` of those coordinates,
+
+      min_da  da^T M da   s.t.   C da = -Delta_C,   J_p da = 0,
+
+  solved as ``da = Y mu``, ``Y = M^-1 [C; J_p]^T``, ``([C; J_p] Y) mu = [-Delta_C; 0]``.
+  In flight this is the composite rigid body's response (``M_rr^-1`` on the
+  root, joints untouched), which keeps the animator's joint motion and makes
+  the pass far better conditioned than full forward dynamics, where a light
+  pelvis or toe answers a small force with a huge acceleration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion.packing import packed_order, take
+from modan_usd.solvers.motion.projection import ConstraintRows, inertia_projection
+
+DYNAMICS_MODES: tuple[str, ...] = ("hybrid", "forward")
+
+
+def _regularized_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray:
+    n = G.shape[-1]
+    scale = np.einsum("fii->f", G) / max(n, 1)
+    G = G.copy()
+    G[:, np.arange(n), np.arange(n)] += 1e-10 * scale[:, None] + 1e-12
+    return np.linalg.solve(G, r[..., None])[..., 0]
+
+
+def acceleration_correction(delta: np.ndarray, M: np.ndarray | None, Minv: np.ndarray, force_rows: np.ndarray,
+                            planted: ConstraintRows, mode: str = "hybrid") -> np.ndarray:
+    """The unrelaxed acceleration correction ``da*`` of every frame.
+
+    Args:
+        delta: (F, nv) unexplained generalized force ``Delta``.
+        M: (F, nv, nv) joint-space inertia (needed by ``hybrid``).
+        Minv: (F, nv, nv) its inverse.
+        force_rows: (F, nv) True for coordinates whose force is given (root, saturated joints).
+        planted: Rows of the planted contact points (their errors are ignored).
+        mode: ``"hybrid"`` or ``"forward"``.
+
+    Returns:
+        (F, nv) corrections, rad/s^2 or m/s^2.
+    """
+    if mode not in DYNAMICS_MODES:
+        raise InputError(f"dynamics mode '{mode}' does not exist; modes are: {', '.join(DYNAMICS_MODES)}")
+    F, nv = delta.shape
+    if mode == "forward":
+        da = -(Minv @ delta[..., None])[..., 0]
+        return inertia_projection(da, Minv, planted, use_error=False)
+    da = np.zeros((F, nv))
+    todo = np.flatnonzero(force_rows.any(axis=1))
+    if todo.size == 0:
+        return da
+    R = planted.J.shape[1] if planted.frames.size else 0
+    Jp = np.zeros((F, R, nv))
+    if R:
+        Jp[planted.frames] = planted.J
+    Jp, fr = Jp[todo], force_rows[todo]
+    C = np.concatenate([M[todo] * fr[..., None], Jp], axis=1)
+    r = np.concatenate([-delta[todo] * fr, np.zeros((todo.size, R))], axis=1)
+    used = np.concatenate([fr, np.any(Jp != 0.0, axis=2)], axis=1)
+    order, _ = packed_order(used)
+    C, r = take(C, order), take(r, order)
+    Y = Minv[todo] @ C.transpose(0, 2, 1)
+    mu = _regularized_solve(C @ Y, r)
+    da[todo] = (Y @ mu[..., None])[..., 0]
+    return da

@@ -1,0 +1,172 @@
+"""One sweep of Pinocchio over every frame: inverse dynamics, inverse inertia, contact Jacobians.
+
+Per frame ``i`` (one reused ``pin.Data``; the only per-frame Python work is
+the Pinocchio calls and copies into stacked arrays):
+
+* ``g_i = RNEA(q_i, v_i, a_i) = M(q_i) a_i + b(q_i, v_i)``;
+* ``M(q_i)`` (CRBA) and ``M(q_i)^-1`` (``computeMinverse``), for forward
+  dynamics as ``a = M^-1 (tau - b)`` (the same accelerations as ABA) and the
+  inertia-weighted corrections;
+* the Jacobians (``LOCAL_WORLD_ALIGNED``) and placements of the links that
+  carry contact points, the root placement and the centre of mass.
+
+The free root's rows of ``g`` are the wrench at the root joint in the root's
+own frame (force in N, then torque about the root origin in N m);
+:func:`root_wrench_world` re-expresses such rows in world axes about the
+centre of mass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.solvers.motion.contacts import ContactPoint
+from modan_usd.solvers.motion.rotations import quat_to_matrix, skew
+
+
+@dataclass(frozen=True, eq=False)
+class Sweep:
+    """Per-frame dynamics quantities, stacked over frames.
+
+    Attributes:
+        g: (F, nv) inverse-dynamics generalized forces ``M a + b``.
+        M: (F, nv, nv) joint-space inertia, or None when not asked for.
+        Minv: (F, nv, nv) its inverse, or None.
+        J_points: (F, P, 3, nv) Jacobians of the contact points (world axes).
+        p_points: (F, P, 3) world positions of the contact points, m.
+        R_root: (F, 3, 3) root rotation in the world.
+        p_root: (F, 3) root position, m.
+        com: (F, 3) centre of mass, m.
+    """
+
+    g: np.ndarray
+    M: np.ndarray | None
+    Minv: np.ndarray | None
+    J_points: np.ndarray
+    p_points: np.ndarray
+    R_root: np.ndarray
+    p_root: np.ndarray
+    com: np.ndarray
+
+
+class DynamicsWorkspace:
+    """Reusable Pinocchio workspace for sweeps of one model and one set of contact points."""
+
+    def __init__(self, kin: KinematicModel, points: Sequence[ContactPoint]) -> None:
+        """Prepare the workspace.
+
+        Args:
+            kin: The kinematic model.
+            points: Contact points whose Jacobians each sweep returns.
+        """
+        self.kin = kin
+        self.model = kin.model
+        self.data = kin.create_data()
+        self.points = tuple(points)
+        links = sorted({kin.character.index(p.link) for p in self.points})
+        self.link_frames = [int(kin.frame_ids[i]) for i in links]
+        slot = {link: k for k, link in enumerate(links)}
+        self.point_link = np.array([slot[kin.character.index(p.link)] for p in self.points], dtype=int)
+        self.point_local = np.array([p.point_m for p in self.points], dtype=float).reshape(-1, 3)
+        self.root_joint = int(kin.joint_ids[0])
+        self._inertia: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+    def _inertia_buffers(self, slot: int, F: int) -> tuple[np.ndarray, np.ndarray]:
+        # fresh (F, nv, nv) arrays cost page faults every call; reuse one pair per slot
+        key = (slot, F)
+        if key not in self._inertia:
+            nv = self.kin.nv
+            self._inertia[key] = (np.empty((F, nv, nv)), np.empty((F, nv, nv)))
+        return self._inertia[key]
+
+    def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0) -> Sweep:
+        """Run the per-frame Pinocchio calls.
+
+        Args:
+            Q: (F, nq) configurations.
+            V: (F, nv) velocities.
+            A: (F, nv) accelerations.
+            inertia: Also compute ``M`` and ``M^-1`` on every frame.
+            slot: Which of the workspace's reused inertia buffers to fill: the ``M`` and ``M^-1``
+                of a sweep stay valid until the next sweep into the same slot.
+
+        Returns:
+            The stacked quantities.
+        """
+        model, data = self.model, self.data
+        F, nv, L = Q.shape[0], self.kin.nv, len(self.link_frames)
+        g = np.empty((F, nv))
+        M, Minv = self._inertia_buffers(slot, F) if inertia else (None, None)
+        J_links = np.empty((F, L, 6, nv))
+        T_links = np.empty((F, L, 4, 4))
+        com = None if inertia else np.empty((F, 3))
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        frames = self.link_frames
+        for i in range(F):
+            q = Q[i]
+            g[i] = pin.rnea(model, data, q, V[i], A[i])
+            pin.computeJointJacobians(model, data, q)
+            for k, fid in enumerate(frames):
+                J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
+                T_links[i, k] = data.oMf[fid].homogeneous
+            if M is None:
+                com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
+            else:
+                M[i] = pin.crba(model, data, q)
+                Minv[i] = pin.computeMinverse(model, data, q)
+        R_root, p_root = self._root_placements(Q)
+        if M is not None:
+            com = p_root + (R_root @ self._com_in_root(M)[..., None])[..., 0]
+        T_points = T_links[:, self.point_link]
+        offsets = (T_points[..., :3, :3] @ self.point_local[None, :, :, None])[..., 0]
+        p_points = offsets + T_points[..., :3, 3]
+        Jl = J_links[:, self.point_link]
+        J_points = Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:]
+        return Sweep(g, M, Minv, J_points, p_points, R_root, p_root, com)
+
+    def _root_placements(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotation and position of the root joint frame, from ``q`` directly (free root) or FK."""
+        link = self.kin.character.links[0]
+        T_rest = link.T_parent_joint
+        if link.joint_type == "free":
+            R = T_rest[:3, :3] @ quat_to_matrix(Q[:, 3:7])
+            return R, T_rest[:3, 3] + Q[:, 0:3] @ T_rest[:3, :3].T
+        F = Q.shape[0]
+        R, p = np.empty((F, 3, 3)), np.empty((F, 3))
+        for i in range(F):
+            pin.forwardKinematics(self.model, self.data, Q[i])
+            placement = self.data.oMi[self.root_joint]
+            R[i], p[i] = placement.rotation, placement.translation
+        return R, p
+
+    def _com_in_root(self, M: np.ndarray) -> np.ndarray:
+        """Centre of mass in the root frame from the root block of ``M``: ``M[3:6, 0:3] = m [c]x``."""
+        r = int(self.kin.idx_v[0]) if self.kin.character.links[0].joint_type == "free" else -1
+        if r < 0:
+            return np.zeros((M.shape[0], 3))
+        mass = M[:, r, r]
+        block = M[:, r + 3:r + 6, r:r + 3]
+        return np.stack([block[:, 2, 1], block[:, 0, 2], block[:, 1, 0]], axis=1) / mass[:, None]
+
+
+def root_wrench_world(rows_local: np.ndarray, R_root: np.ndarray, p_root: np.ndarray,
+                      com: np.ndarray) -> np.ndarray:
+    """Root rows (local force, local torque about the root origin) as a world wrench about the centre of mass.
+
+    Args:
+        rows_local: (F, 6) the six root rows of a generalized force.
+        R_root: (F, 3, 3) root rotations.
+        p_root: (F, 3) root positions, m.
+        com: (F, 3) centres of mass, m.
+
+    Returns:
+        (F, 6): force (N) then torque about the centre of mass (N m), world axes.
+    """
+    force = (R_root @ rows_local[:, :3, None])[..., 0]
+    torque_root = (R_root @ rows_local[:, 3:6, None])[..., 0]
+    return np.concatenate([force, torque_root + np.cross(p_root - com, force)], axis=1)

@@ -1,0 +1,125 @@
+"""The dynamic state of a motion: finite differences, inverse dynamics, contact forces, torques, residual.
+
+For configurations ``Q`` on a uniform grid and a contact schedule, per frame:
+``v, a`` by manifold finite differences; ``g = M a + b`` by RNEA; contact
+forces ``f`` by the pyramid distribution (:mod:`.friction`); the wanted joint
+torques ``tau* = (g - J_c^T f)`` on the actuated rows, the feasible torques
+``tau = clip(tau*, -tau_max, tau_max)`` and the unexplained generalized force
+
+    Delta = g - S^T tau - J_c^T f = [root residual ; tau* - tau].
+
+Forward dynamics of the feasible forces then gives
+``a_fd = M^-1 (S^T tau + J_c^T f - b) = a - M^-1 Delta``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.solvers.motion.contacts import ContactSchedule
+from modan_usd.solvers.motion.dynamics import DynamicsWorkspace, Sweep, root_wrench_world
+from modan_usd.solvers.motion.finite_differences import differences_from_steps, tangent_steps
+from modan_usd.solvers.motion.friction import (
+    Distribution,
+    DistributionSettings,
+    distribute,
+    friction_pyramid,
+    root_weights,
+)
+from modan_usd.solvers.motion.layout import JointLayout
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """Dynamic state of one motion.
+
+    Attributes:
+        V: (F, nv) velocities.
+        A: (F, nv) accelerations.
+        sweep: The Pinocchio sweep (g, M^-1, Jacobians, placements).
+        distribution: Contact forces and remainder.
+        tau_wanted: (F, nv) ``tau*`` (zero on the root rows).
+        tau: (F, nv) clipped torques (zero on the root rows).
+        delta: (F, nv) unexplained generalized force ``Delta``.
+        root_residual: (F, 6) world root residual wrench about the CoM (force N, torque N m).
+        force_rows: (F, nv) coordinates whose force is fixed by the physics (root, saturated joints).
+    """
+
+    V: np.ndarray
+    A: np.ndarray
+    sweep: Sweep
+    distribution: Distribution
+    tau_wanted: np.ndarray
+    tau: np.ndarray
+    delta: np.ndarray
+    root_residual: np.ndarray
+    force_rows: np.ndarray
+
+    @property
+    def torque_excess(self) -> np.ndarray:
+        """(F, nv) ``tau* - tau``: torque above the limits, N m."""
+        return self.tau_wanted - self.tau
+
+
+class Evaluator:
+    """Evaluates motions of one model under one contact schedule, reusing workspaces and warm starts."""
+
+    def __init__(self, kin: KinematicModel, layout: JointLayout, schedule: ContactSchedule,
+                 settings: DistributionSettings | None = None) -> None:
+        """Prepare the evaluator.
+
+        Args:
+            kin: The kinematic model.
+            layout: Its joint layout.
+            schedule: Contact schedule (its frame count must match the motions evaluated).
+            settings: Distribution weights.
+        """
+        self.kin, self.layout, self.schedule = kin, layout, schedule
+        self.settings = settings or DistributionSettings()
+        env = kin.character.environment
+        up = kin.character.up_vector
+        static = friction_pyramid(env.static_friction, up, self.settings.edges)
+        dynamic = friction_pyramid(env.dynamic_friction, up, self.settings.edges)
+        self.edge_dirs = np.where(schedule.sliding[..., None, None], dynamic, static)
+        self.weights = root_weights(self.settings)
+        self.workspace = DynamicsWorkspace(kin, schedule.points)
+        self._free = None
+
+    def evaluate(self, Q: np.ndarray, fps: float, *, inertia: bool = True, slot: int = 0) -> Evaluation:
+        """Evaluate one motion.
+
+        Args:
+            Q: (F, nq) configurations.
+            fps: Frames per second, 1/s.
+            inertia: Also compute ``M`` and ``M^-1`` per frame (needed for forward dynamics).
+            slot: Inertia buffer slot (see :meth:`DynamicsWorkspace.sweep`).
+
+        Returns:
+            The evaluation.
+        """
+        V, A = differences_from_steps(tangent_steps(self.kin, Q), fps)
+        sweep = self.workspace.sweep(Q, V, A, inertia=inertia, slot=slot)
+        dist = distribute(sweep.g, sweep.J_points, self.schedule.active, self.edge_dirs, self.layout.root_v,
+                          self.settings, self.layout.torque_limit_nm, self._free)
+        self._free = dist.free_sets
+        layout = self.layout
+        tau_wanted = np.zeros_like(sweep.g)
+        act = layout.actuated_v
+        tau_wanted[:, act] = dist.remainder[:, act]
+        limit = layout.torque_limit_nm[act]
+        tau = np.zeros_like(tau_wanted)
+        tau[:, act] = np.clip(tau_wanted[:, act], -limit, limit)
+        delta = dist.remainder - tau
+        saturated = np.abs(tau_wanted) > np.abs(tau)
+        if layout.has_free_root:
+            r = layout.root_v
+            residual = root_wrench_world(delta[:, r:r + 6], sweep.R_root, sweep.p_root, sweep.com)
+        else:
+            residual = np.zeros((Q.shape[0], 6))
+        force_rows = saturated
+        if layout.has_free_root:
+            force_rows[:, layout.root_v:layout.root_v + 6] = True
+        return Evaluation(V, A, sweep, dist, tau_wanted, tau, delta, residual, force_rows)

@@ -1,0 +1,202 @@
+"""Friction pyramids and the distribution of the root's generalized force over the contacts.
+
+Contact model: each active point ``k`` can take a ground force ``f_k`` inside
+the Coulomb cone ``|f_t| <= mu f_n``, ``f_n >= 0`` (``mu`` static, or dynamic
+for a sliding point), approximated by the inscribed pyramid with ``E`` edges
+
+    e_j = (n + mu (cos(2 pi j / E) t_1 + sin(2 pi j / E) t_2)) / sqrt(1 + mu^2),
+
+so that ``f_k = sum_j c_kj e_j`` with ``c >= 0`` (any such force is inside the
+true cone). The generalized contact force is ``J_c^T f`` with ``J_c`` the
+point Jacobians (world axes).
+
+Distribution, per frame, given the inverse-dynamics force ``g = M a + b``:
+
+    min_{c >= 0}  || W (g_r - B_r c) ||^2 + lambda^2 ||c||^2
+
+over the six root rows ``r`` (``B = J_c^T E``, one column per pyramid edge;
+``W = diag(1, 1, 1, 1/l, 1/l, 1/l)``: force in N, torque in N m over a length
+``l``); ``lambda`` makes the solution unique and spreads the load over the
+active points. Where a joint would then need more than its limit, the frame is
+solved once more with a row pulling that joint's torque to its limit (see
+:func:`distribute`). The remainder ``g - J_c^T f`` on the root rows is the
+**root residual** ("ghost") wrench; on the joint rows it is the joint torque
+``tau``, then clipped to the limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion.nnls import nnls_rows
+from modan_usd.solvers.motion.packing import packed_order, take
+
+
+def friction_pyramid(mu: float, up: np.ndarray, edges: int = 4) -> np.ndarray:
+    """Unit edge vectors of the pyramid inscribed in a friction cone.
+
+    Args:
+        mu: Friction coefficient (>= 0).
+        up: (3,) unit normal of the ground.
+        edges: Number of edges, 4 or more (4 and 8 are usual).
+
+    Returns:
+        (edges, 3) unit vectors.
+    """
+    if mu < 0.0 or not np.isfinite(mu):
+        raise InputError(f"friction coefficient {mu} must be a non-negative number")
+    if edges < 3:
+        raise InputError(f"a friction pyramid needs at least 3 edges; got {edges}")
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    t1 = np.cross(up, helper)
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(up, t1)
+    angles = 2.0 * np.pi * np.arange(edges) / edges
+    e = up + mu * (np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2)
+    return e / np.sqrt(1.0 + mu * mu)
+
+
+@dataclass(frozen=True)
+class DistributionSettings:
+    """Weights of the distribution problem (see the module docstring).
+
+    Attributes:
+        length_scale_m: ``l``: root torque rows are divided by it, m.
+        regularization: ``lambda``: Tikhonov weight on the edge coefficients.
+        edges: Pyramid edges per point.
+        limit_weight: Weight, per N m, of the rows that pull a joint over its limit back to it.
+    """
+
+    length_scale_m: float = 1.0
+    regularization: float = 1e-2
+    edges: int = 4
+    limit_weight: float = 1.0
+
+
+def edge_columns(J: np.ndarray, edge_dirs: np.ndarray) -> np.ndarray:
+    """Generalized forces of unit forces along every pyramid edge.
+
+    Args:
+        J: (F, P, 3, k) point Jacobians restricted to k coordinates.
+        edge_dirs: (F, P, E, 3) edges.
+
+    Returns:
+        (F, k, P * E): column ``p * E + e`` is ``J_p^T e_pe``.
+    """
+    F, P, _, k = J.shape
+    cols = J.transpose(0, 1, 3, 2) @ edge_dirs.transpose(0, 1, 3, 2)  # (F, P, k, E)
+    return cols.transpose(0, 2, 1, 3).reshape(F, k, P * edge_dirs.shape[2])
+
+
+@dataclass(frozen=True, eq=False)
+class Distribution:
+    """Contact forces of every frame and what they leave over.
+
+    Attributes:
+        forces_N: (F, P, 3) contact force of each point, world axes, N.
+        generalized_N: (F, nv) ``J_c^T f``.
+        remainder: (F, nv) ``g - J_c^T f``: root residual on the root rows, joint torques on the others.
+        free_sets: (F, P * E) active sets (variables free to be positive); warm start for the next call.
+        root_columns: (F, 6, P * E) root rows of each edge's generalized force (empty without a free root).
+        Jc: (F, P, 3, nv) the point Jacobians used.
+        edge_dirs: (F, P, E, 3) the pyramid edges used.
+        root_v: First velocity index of the root (-1: none).
+        fallbacks: Frames that needed the Lawson-Hanson fallback.
+    """
+
+    forces_N: np.ndarray
+    generalized_N: np.ndarray
+    remainder: np.ndarray
+    free_sets: np.ndarray
+    root_columns: np.ndarray
+    Jc: np.ndarray
+    edge_dirs: np.ndarray
+    root_v: int
+    fallbacks: int
+
+    def joint_columns(self, frames: np.ndarray) -> np.ndarray:
+        """(n, nv - 6, P * E) the other rows of each edge's generalized force, on some frames."""
+        joints = np.ones(self.Jc.shape[-1], dtype=bool)
+        if self.root_v >= 0:
+            joints[self.root_v:self.root_v + 6] = False
+        return edge_columns(self.Jc[frames][..., joints], self.edge_dirs[frames])
+
+
+def _generalized(Jc: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """``sum_p J_p^T f_p``: (F, P, 3, nv) and (F, P, 3) to (F, nv)."""
+    F, P, _, nv = Jc.shape
+    return (forces.reshape(F, 1, 3 * P) @ Jc.reshape(F, 3 * P, nv))[:, 0]
+
+
+def root_weights(settings: DistributionSettings) -> np.ndarray:
+    """The diagonal of ``W``: (6,)."""
+    return np.array([1.0, 1.0, 1.0] + [1.0 / settings.length_scale_m] * 3)
+
+
+def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.ndarray, root_v: int,
+               settings: DistributionSettings, torque_limit_nm: np.ndarray | None = None,
+               free0: np.ndarray | None = None) -> Distribution:
+    """Best contact forces inside the friction pyramids, frame by frame.
+
+    When ``torque_limit_nm`` is given, frames where a joint would need more
+    than its limit are solved again with the row ``limit_weight (tau_j - s_j
+    tau_max_j)`` added for each such joint (``s_j`` its sign): among the
+    distributions that explain the root equally well, one that the joints can
+    carry is preferred (a foot's load moves from the weak toe to the ball).
+
+    Args:
+        g: (F, nv) inverse-dynamics generalized forces.
+        Jc: (F, P, 3, nv) point Jacobians (world axes).
+        active: (F, P) True where a point may push.
+        edge_dirs: (F, P, E, 3) pyramid edges of each point (per frame: static or dynamic mu).
+        root_v: First velocity index of the free root (-1: none; then nothing is distributed).
+        settings: Weights.
+        torque_limit_nm: (nv,) joint torque limits (inf on the root rows), or None.
+        free0: Warm start from a previous call.
+
+    Returns:
+        The distribution.
+    """
+    F, P, _, nv = Jc.shape
+    E = edge_dirs.shape[2]
+    m = P * E
+    root = slice(root_v, root_v + 6) if root_v >= 0 else slice(0, 0)
+    root_columns = np.zeros((F, 6 if root_v >= 0 else 0, m))
+    allowed = np.repeat(active, E, axis=1)
+    c = np.zeros((F, m))
+    free = np.zeros((F, m), dtype=bool) if free0 is None else np.array(free0, dtype=bool)
+    fallbacks = 0
+    has = np.flatnonzero(active.any(axis=1)) if root_v >= 0 else np.zeros(0, dtype=int)
+    if has.size:
+        w = root_weights(settings)
+        root_columns[has] = edge_columns(Jc[has][..., root], edge_dirs[has])
+        Br = root_columns[has] * w[None, :, None]
+        br = g[has][:, root] * w
+        warm = None if free0 is None else free[has]
+        c_has, free_has, fallbacks = nnls_rows(Br, br, settings.regularization, allowed[has], warm)
+        if torque_limit_nm is not None:
+            limit = np.where(np.isfinite(torque_limit_nm), torque_limit_nm, np.inf)
+            f_has = (c_has.reshape(-1, P, 1, E) @ edge_dirs[has])[:, :, 0]
+            tau = g[has] - _generalized(Jc[has], f_has)
+            over = np.abs(tau) > limit
+            redo = np.flatnonzero(over.any(axis=1))
+            if redo.size:
+                k = settings.limit_weight * over[redo]
+                Bo = edge_columns(Jc[has[redo]], edge_dirs[has[redo]]) * k[..., None]
+                target = (g[has][redo] - np.sign(tau[redo]) * np.where(over[redo], limit, 0.0)) * k
+                order, _ = packed_order(over[redo])
+                Bo, target = take(Bo, order), take(target, order)
+                c2, f2, more = nnls_rows(np.concatenate([Br[redo], Bo], axis=1),
+                                         np.concatenate([br[redo], target], axis=1), settings.regularization,
+                                         allowed[has][redo], free_has[redo])
+                c_has[redo], free_has[redo] = c2, f2
+                fallbacks += more
+        c[has], free[has] = c_has, free_has
+    forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
+    generalized = _generalized(Jc, forces)
+    return Distribution(forces, generalized, g - generalized, free & allowed, root_columns, Jc, edge_dirs, root_v,
+                        fallbacks)

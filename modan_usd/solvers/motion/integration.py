@@ -1,0 +1,104 @@
+"""Positions from accelerations over the frame grid, with held frames kept in place.
+
+Given wanted acceleration changes ``da_i`` (one column per coordinate), the
+position changes ``dx`` solve, column by column,
+
+    min_dx  sum_i w_i || dx_{c-1} - 2 dx_c + dx_{c+1} - h^2 da_i ||^2 + mu ||dx||^2
+    subject to dx_j = 0 on every held frame j,
+
+with ``c = clamp(i, 1, F - 2)`` (the end frames share the stencil of their
+neighbour, as their finite-difference accelerations do), row weights ``w_i``
+and a tiny ``mu`` that picks the smallest correction where nothing else
+fixes it (no held frame on one side).
+
+With ``w = 0`` on the held frames and 1 elsewhere this is exactly the paper's
+integration "segment by segment between held frames": on a segment between
+two held frames, the double sum of ``da`` integrated forward from the first
+one, minus the straight line that takes the drift at the second one back to
+zero (the homogeneous solutions of the second difference are the straight
+lines). A positive weight on a held frame also matches that frame's own
+acceleration, in least squares, by moving its free neighbours, so that a
+velocity jump at a held key is smoothed into the frames around it; a small
+weight on a frame says its acceleration may change freely.
+
+The normal equations are pentadiagonal, also after removing the held
+frames; each solve is O(F d).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+from modan_usd.errors import InputError
+
+
+class HeldIntegrator:
+    """Least-squares double integration for one frame count and one set of held frames."""
+
+    def __init__(self, held: np.ndarray, *, smallest: float = 1e-6) -> None:
+        """Prepare the index maps.
+
+        Args:
+            held: (F,) True on frames whose positions stay fixed.
+            smallest: ``mu``, the weight of the smallest-correction term.
+        """
+        held = np.asarray(held, dtype=bool)
+        if held.size < 3:
+            raise InputError(f"integration needs at least 3 frames; got {held.size}")
+        self.n_frames = held.size
+        self.held = held
+        self.free = np.flatnonzero(~held)
+        self.smallest = smallest
+        self.center = np.clip(np.arange(held.size), 1, held.size - 2)
+
+    def _band(self, w: np.ndarray) -> np.ndarray:
+        """Upper banded form (3, n_free) of the reduced normal matrix for row weights ``w``."""
+        F = self.n_frames
+        wc = np.bincount(self.center, weights=w, minlength=F)
+        c = np.arange(1, F - 1)
+        d0 = np.zeros(F)
+        d1 = np.zeros(F - 1)
+        d2 = np.zeros(F - 2)
+        d0[c - 1] += wc[c]
+        d0[c] += 4.0 * wc[c]
+        d0[c + 1] += wc[c]
+        d1[c - 1] -= 2.0 * wc[c]
+        d1[c] -= 2.0 * wc[c]
+        d2[c - 1] += wc[c]
+        idx = self.free
+        n = idx.size
+        band = np.zeros((3, n))
+        band[2] = d0[idx] + self.smallest
+        if n > 1:
+            a, gap = idx[:-1], np.diff(idx)
+            band[1, 1:] = np.where(gap == 1, d1[np.minimum(a, F - 2)],
+                                   np.where(gap == 2, d2[np.minimum(a, F - 3)], 0.0))
+        if n > 2:
+            a, gap = idx[:-2], idx[2:] - idx[:-2]
+            band[0, 2:] = np.where(gap == 2, d2[np.minimum(a, F - 3)], 0.0)
+        return band
+
+    def solve(self, h2_da: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Position changes for wanted acceleration changes.
+
+        Args:
+            h2_da: (F, d) wanted changes times ``h^2`` (position units).
+            weights: (F,) row weights ``w_i`` (>= 0).
+
+        Returns:
+            (F, d) position changes, exactly zero on held frames.
+        """
+        F = self.n_frames
+        dx = np.zeros_like(h2_da)
+        if self.free.size == 0:
+            return dx
+        w = np.asarray(weights, dtype=float)
+        wr = np.zeros((F, h2_da.shape[1]))
+        np.add.at(wr, self.center, w[:, None] * h2_da)
+        rhs = np.zeros_like(wr)
+        rhs[:-2] += wr[1:-1]
+        rhs[1:-1] -= 2.0 * wr[1:-1]
+        rhs[2:] += wr[1:-1]
+        dx[self.free] = solveh_banded(self._band(w), rhs[self.free], check_finite=False)
+        return dx

@@ -1,0 +1,94 @@
+"""Settings of the relaxed dynamics optimization (see :mod:`.optimize` for the algorithm)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion.correction import DYNAMICS_MODES
+from modan_usd.solvers.motion.friction import DistributionSettings
+from modan_usd.solvers.motion.keyframes import Motion
+
+KEY_MODES: tuple[str, ...] = ("keep", "replace")
+
+
+@dataclass(frozen=True)
+class OptimizeOptions:
+    """Settings of :func:`optimize_motion`.
+
+    Attributes:
+        relaxation: ``k`` in (0, 1); None takes the character environment's.
+        epsilon: Threshold on ``C`` (>= 0); None takes the environment's.
+        max_iter: Most passes.
+        keys: ``"keep"`` holds every key frame; ``"replace"`` lets keys move.
+        held_weight: Weight of held frames' own acceleration rows in the integration (>= 0).
+        stance_damping: ``beta`` of the root step (see :mod:`.root_step`), >= 0.
+        proximity: ``gamma`` of the root step, >= 0; None: 1e-4 when keys are kept (the held keys
+            anchor the motion), 1e-3 when they may move (then it anchors the motion).
+        joint_proximity: ``mu`` of the joints' integration (see :mod:`.integration`), > 0.
+        excess_weight: Weight of torque above the limits against root residual, in the merit and
+            the root step (1: one N m over a limit counts as one N of residual).
+        projection_stiffness: None: the position projection uses the kinetic metric ``M``; a number ``c``
+            uses ``diag(M) + c`` instead (see :mod:`.projection`).
+        dynamics: ``"hybrid"`` or ``"forward"`` (see :mod:`.correction`).
+        max_step: Trust region: the largest change of one coordinate in one pass (m or rad).
+        distribution: Contact-force distribution weights.
+        residual_tolerance_force_N: Largest root residual force a frame may keep to count as feasible;
+            None: 1% of the body weight.
+        residual_tolerance_torque_Nm: Same for the torque; None: 1% of the body weight times 1 m.
+        line_search_steps: Most halvings of a step that does not lower the merit.
+        contact_tolerance_m: Contact error the final polish aims for, m.
+        polish_steps: Most projection-and-clamp steps of the final polish.
+    """
+
+    relaxation: float | None = None
+    epsilon: float | None = None
+    max_iter: int = 100
+    keys: str = "keep"
+    held_weight: float = 1.0
+    stance_damping: float = 0.01
+    proximity: float | None = None
+    joint_proximity: float = 1e-2
+    excess_weight: float = 3.0
+    projection_stiffness: float | None = None
+    dynamics: str = "hybrid"
+    max_step: float = 0.05
+    distribution: DistributionSettings = field(default_factory=DistributionSettings)
+    residual_tolerance_force_N: float | None = None
+    residual_tolerance_torque_Nm: float | None = None
+    line_search_steps: int = 4
+    contact_tolerance_m: float = 1e-5
+    polish_steps: int = 5
+
+
+def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions) -> tuple[float, float]:
+    """Validate the settings against the motion; return ``(k, epsilon)`` (environment defaults filled in).
+
+    Raises:
+        InputError: One line naming the bad setting and its valid range.
+    """
+    env = kin.character.environment
+    k = env.relaxation if options.relaxation is None else float(options.relaxation)
+    eps = env.epsilon if options.epsilon is None else float(options.epsilon)
+    if not (np.isfinite(k) and 0.0 < k < 1.0):
+        raise InputError(f"relaxation k={k:g} must be strictly between 0 and 1")
+    if not np.isfinite(eps) or eps < 0.0:
+        raise InputError(f"epsilon {eps:g} must be a non-negative number")
+    if options.max_iter < 1:
+        raise InputError(f"max_iter {options.max_iter} must be >= 1")
+    if options.keys not in KEY_MODES:
+        raise InputError(f"keys '{options.keys}' does not exist; key modes are: {', '.join(KEY_MODES)}")
+    if options.dynamics not in DYNAMICS_MODES:
+        raise InputError(f"dynamics '{options.dynamics}' does not exist; modes are: {', '.join(DYNAMICS_MODES)}")
+    if not options.max_step > 0.0:
+        raise InputError(f"max_step {options.max_step:g} must be > 0")
+    if options.held_weight < 0.0:
+        raise InputError(f"held_weight {options.held_weight:g} must be >= 0")
+    if motion.n_frames < 3:
+        raise InputError(f"optimization needs at least 3 frames; got {motion.n_frames}")
+    return k, eps
+
+

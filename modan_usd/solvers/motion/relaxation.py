@@ -1,0 +1,259 @@
+"""The state of one relaxed optimization and its pass (see :mod:`.optimize` for the algorithm)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion.contacts import (
+    ContactSchedule,
+    contact_positions,
+    detect_contacts,
+    detect_contacts_at_keys,
+    ground_points,
+    surface_heights,
+)
+from modan_usd.solvers.motion.correction import acceleration_correction
+from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
+from modan_usd.solvers.motion.integration import HeldIntegrator
+from modan_usd.solvers.motion.joint_ranges import clamp_to_ranges
+from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
+from modan_usd.solvers.motion.layout import joint_layout
+from modan_usd.solvers.motion.options import OptimizeOptions
+from modan_usd.solvers.motion.packing import packed_order, take
+from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
+from modan_usd.solvers.motion.report import IterationRecord
+from modan_usd.solvers.motion.root_step import root_sensitivity, root_step, torque_sensitivity
+
+
+def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:
+    """What the line search decreases: ``sum_i |F_i|^2 + |T_i / l|^2 + |w x_i / l|^2`` over frames, N^2.
+
+    ``F, T`` the root residual force and torque, ``x`` the torque above the limits, ``w`` its weight.
+    """
+    res = ev.root_residual
+    return float(np.sum(res[:, :3] ** 2) + np.sum(res[:, 3:] ** 2) / length_scale_m ** 2
+                 + np.sum(ev.torque_excess ** 2) * (excess_weight / length_scale_m) ** 2)
+
+
+def adjoint(R: np.ndarray) -> np.ndarray:
+    """(F, 6, 6) ``diag(R, R)``: root-frame 6-vectors to world axes."""
+    Ad = np.zeros((R.shape[0], 6, 6))
+    Ad[:, :3, :3] = R
+    Ad[:, 3:, 3:] = R
+    return Ad
+
+
+def _rms_norm(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(x * x, axis=-1))))
+
+
+@dataclass(frozen=True)
+class PassOutcome:
+    """What one pass did.
+
+    Attributes:
+        record: The iteration record (None when the pass stopped before making one).
+        settled: The correction is below epsilon, or no step lowered the merit.
+        diverged: The correction stopped being finite.
+    """
+
+    record: IterationRecord | None
+    settled: bool = False
+    diverged: bool = False
+
+
+class Relaxation:
+    """One optimization: the fixed data (schedule, targets, integrator, workspaces) and the current motion."""
+
+    def __init__(self, kin: KinematicModel, motion: Motion, contacts: ContactSchedule | None,
+                 options: OptimizeOptions, relaxation: float) -> None:
+        """Prepare the optimization and evaluate the (polished) start.
+
+        Args:
+            kin: The kinematic model.
+            motion: The motion to optimize.
+            contacts: The contact schedule, or None to detect it.
+            options: Settings (already checked).
+            relaxation: ``k``.
+        """
+        self.kin, self.options, self.k = kin, options, relaxation
+        Q = validate_configurations(kin, motion.Q)
+        self.fps, F = motion.fps, motion.n_frames
+        if contacts is None:
+            contacts = detect_contacts_at_keys(kin, motion.with_Q(Q)) if motion.key_indices.size >= 2 \
+                else detect_contacts(kin, Q, self.fps)
+        if contacts.n_frames != F:
+            raise InputError(f"contact schedule has {contacts.n_frames} frames; the motion has {F}")
+        self.schedule = contacts
+        self.layout = layout = joint_layout(kin)
+        character = kin.character
+        self.up, self.ground = character.up_vector, character.environment.ground_height_m
+        weight = character.total_mass_kg * character.environment.gravity_mps2
+        self.tol_f = 0.01 * weight if options.residual_tolerance_force_N is None \
+            else options.residual_tolerance_force_N
+        self.tol_t = 0.01 * weight if options.residual_tolerance_torque_Nm is None \
+            else options.residual_tolerance_torque_Nm
+        self.held = motion.key_mask.copy() if options.keys == "keep" else np.zeros(F, dtype=bool)
+        self.free = ~self.held
+        self.integrator = HeldIntegrator(self.held, smallest=options.joint_proximity)
+        self.joint_weights = np.where(self.held, options.held_weight, 1.0)
+        self.in_contact = contacts.active.any(axis=1)
+        self.evaluator = Evaluator(kin, layout, contacts, options.distribution)
+        self.on_ground = ground_points(contacts.points)
+        self.targets = planted_targets(contacts, contact_positions(kin, Q, contacts.points), motion.key_mask,
+                                       self.up, surface_heights(kin, contacts.points))
+        self.h = 1.0 / self.fps
+        self.ell = options.distribution.length_scale_m
+        self.root = slice(layout.root_v, layout.root_v + 6) if layout.has_free_root else slice(0, 0)
+        self.joints = np.ones(kin.nv, dtype=bool)
+        self.joints[self.root] = False
+        self.Q = self.polish(Q)
+        self.slot = 0
+        self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
+        self.phi = merit(self.ev, self.ell, options.excess_weight)
+
+    # ----------------------------------------------------------------- the unrelaxed correction
+
+    def correction(self, ev: Evaluation, projector: Projector) -> np.ndarray:
+        """The unrelaxed position correction ``dx*`` (F, nv): root rows in world axes.
+
+        ``projector`` holds the contact rows of the same evaluation (for the record); joint
+        corrections keep the planted points of every frame, held ones included, still (``J da = 0``).
+        """
+        kin, opt, F, h = self.kin, self.options, self.Q.shape[0], self.h
+        sw = ev.sweep
+        saturated = ev.force_rows & self.joints
+        dx = np.zeros((F, kin.nv))
+        if opt.dynamics == "forward" or saturated.any():
+            rows = ev.force_rows if opt.dynamics == "forward" else saturated
+            planted = contact_rows(sw.J_points, sw.p_points, self.targets, np.ones(F, dtype=bool), self.up,
+                                   self.ground, self.on_ground, ground=False)
+            da = acceleration_correction(ev.delta, sw.M, sw.Minv, rows, planted, opt.dynamics)
+            dx = self.integrator.solve(h * h * da, self.joint_weights)
+        if self.layout.has_free_root:
+            dx[:, self.root] = self._root_correction(ev, saturated[:, self.joints])
+        return dx
+
+    def _root_correction(self, ev: Evaluation, saturated: np.ndarray) -> np.ndarray:
+        opt, sw, dist, root = self.options, ev.sweep, ev.distribution, self.root
+        F, h, w = self.Q.shape[0], self.h, self.evaluator.weights
+        reg = opt.distribution.regularization
+        Ad = adjoint(sw.R_root)
+        AdT = Ad.transpose(0, 2, 1)
+        M_rr = sw.M[:, root, root]
+        WM = Ad @ (w[:, None] * M_rr) @ AdT
+        G = Ad @ root_sensitivity(M_rr, dist.root_columns, dist.free_sets, w, reg) @ AdT
+        r_world = (Ad @ (ev.delta[:, root] * w)[..., None])[..., 0]
+        rows_G = [G, np.sqrt(opt.stance_damping) * self.in_contact[:, None, None] * WM]
+        rows_r = [r_world, np.zeros((F, 6))]
+        frames = np.flatnonzero(saturated.any(axis=1))
+        if frames.size:
+            # torque-excess rows of the saturated joints, compressed to the most any frame has
+            order, keep = packed_order(saturated[frames])
+            width = order.shape[1]
+            scale = opt.excess_weight / self.ell
+            T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, dist.joint_columns(frames),
+                                     dist.root_columns[frames], dist.free_sets[frames], w, reg)
+            T = np.zeros((F, width, 6))
+            x = np.zeros((F, width))
+            T[frames] = (take(T_f, order) * (keep[..., None] * scale)) @ AdT[frames]
+            x[frames] = take(ev.torque_excess[frames][:, self.joints], order) * keep * scale
+            rows_G.append(T)
+            rows_r.append(x)
+        gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 1e-3)
+        proximity = np.sqrt(gamma) / (h * h) * WM
+        return root_step(np.concatenate(rows_G, axis=1), np.concatenate(rows_r, axis=1), self.held, h,
+                         proximity=proximity)
+
+    # ----------------------------------------------------------------- applying a step
+
+    def _to_local(self, dx: np.ndarray, R_root: np.ndarray) -> np.ndarray:
+        """Root rows from world axes to the root frame (Pinocchio's tangent), in place."""
+        if self.layout.has_free_root:
+            r = self.layout.root_v
+            for s in (slice(r, r + 3), slice(r + 3, r + 6)):
+                dx[:, s] = (R_root.transpose(0, 2, 1) @ dx[:, s, None])[..., 0]
+        return dx
+
+    def _integrate(self, Q: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``integrate(q_i, dx_i)`` on free frames, then the range clamp; also which coordinates it clamped."""
+        out = Q.copy()
+        model = self.kin.model
+        for i in np.flatnonzero(self.free):
+            out[i] = pin.integrate(model, Q[i], dx[i])
+        return clamp_to_ranges(self.layout, out, self.free, with_mask=True)
+
+    def _projector(self, sw, locked: np.ndarray | None = None) -> Projector:
+        rows = contact_rows(sw.J_points, sw.p_points, self.targets, self.free, self.up, self.ground, self.on_ground)
+        metric = sw.Minv if self.options.projection_stiffness is None \
+            else 1.0 / (np.einsum("fii->fi", sw.M) + self.options.projection_stiffness)
+        return Projector(rows, metric, locked)
+
+    def iterate(self, it: int, eps: float) -> PassOutcome:
+        """One pass: correction, relaxed and projected step, line search on the merit.
+
+        Args:
+            it: The pass number (for the record).
+            eps: Stop threshold on the unrelaxed correction.
+
+        Returns:
+            What happened; the state moves to the accepted motion.
+        """
+        opt, ev = self.options, self.ev
+        projector = self._projector(ev.sweep, self.locked)
+        dx_full = self.correction(ev, projector)
+        corr = float(np.sum(dx_full * dx_full))
+        if not np.isfinite(corr):
+            return PassOutcome(None, diverged=True)
+        if corr < eps:
+            return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
+        alpha = 1.0
+        for _ in range(opt.line_search_steps + 1):
+            step = alpha * self.k * dx_full
+            for part in (~self.joints, self.joints):
+                biggest = float(np.abs(step[:, part]).max(initial=0.0))
+                if biggest > opt.max_step:
+                    step[:, part] *= opt.max_step / biggest
+            Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)))
+            if np.all(np.isfinite(Q_try)):
+                ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot)
+                phi_try = merit(ev_try, self.ell, opt.excess_weight)
+                if phi_try < self.phi:
+                    record = self._record(it, corr, alpha * self.k, projector.rows.worst_m)
+                    self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
+                    self.locked = clamped
+                    return PassOutcome(record)
+            alpha *= 0.5
+        return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
+
+    def _record(self, it: int, corr: float, step: float, contact_error: float) -> IterationRecord:
+        ev = self.ev
+        return IterationRecord(it, corr, step, self.phi, _rms_norm(ev.root_residual[:, :3]),
+                               _rms_norm(ev.root_residual[:, 3:]), _rms_norm(ev.torque_excess), contact_error)
+
+    # ----------------------------------------------------------------- contacts and the end
+
+    def polish(self, Q: np.ndarray) -> np.ndarray:
+        """Repeat the contact projection and the range clamp until the contacts hold."""
+        zeros = np.zeros((Q.shape[0], self.kin.nv))
+        locked = np.zeros_like(zeros, dtype=bool)
+        for _ in range(self.options.polish_steps):
+            sw = self.evaluator.workspace.sweep(Q, zeros, zeros)
+            projector = self._projector(sw, locked)
+            if projector.rows.worst_m <= self.options.contact_tolerance_m:
+                break
+            Q, clamped = self._integrate(Q, projector.apply(zeros.copy()))
+            locked |= clamped
+        self.locked = locked
+        return Q
+
+    def finish(self) -> Evaluation:
+        """Polish the current motion and evaluate it."""
+        self.Q = self.polish(self.Q)
+        self.ev = self.evaluator.evaluate(self.Q, self.fps)
+        return self.ev

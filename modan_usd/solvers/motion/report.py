@@ -1,0 +1,81 @@
+"""What the dynamics optimization returns: status, per-iteration log and per-frame outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from modan_usd.solvers.motion.contacts import ContactSchedule
+from modan_usd.solvers.motion.keyframes import Motion
+
+
+class OptimizeStatus(Enum):
+    """How an optimization ended."""
+
+    CONVERGED = "converged"
+    """The unrelaxed correction fell below epsilon and the contacts hold the motion."""
+    ITERATION_LIMIT = "iteration_limit"
+    """``max_iter`` passes ran without reaching epsilon."""
+    DIVERGED = "diverged"
+    """The correction grew without bound or stopped being finite; the best iterate is returned."""
+    INFEASIBLE = "infeasible"
+    """The correction settled but some frames still need a root residual wrench above the tolerance."""
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One pass of the optimization (measured on the motion the pass started from).
+
+    Attributes:
+        iteration: 1-based pass number.
+        correction_sq: Sum of squares of the unrelaxed position correction (m^2 and rad^2).
+        step: Fraction of the unrelaxed correction applied (``k`` times the line-search factor; 0: rejected).
+        merit: Merit before the pass (see :func:`modan_usd.solvers.motion.optimize.merit`), N^2.
+        residual_rms_force_N: RMS over frames of the root residual force norm, N.
+        residual_rms_torque_Nm: RMS over frames of the root residual torque norm (about the CoM), N m.
+        torque_excess_rms_Nm: RMS over frames of the norm of the torque above the limits, N m.
+        contact_error_m: Largest planted-contact or ground error before the pass's projection, m.
+    """
+
+    iteration: int
+    correction_sq: float
+    step: float
+    merit: float
+    residual_rms_force_N: float
+    residual_rms_torque_Nm: float
+    torque_excess_rms_Nm: float
+    contact_error_m: float
+
+
+@dataclass(frozen=True, eq=False)
+class OptimizeResult:
+    """The optimized motion and everything measured on it.
+
+    Attributes:
+        motion: The optimized motion (same frames and keys as the input).
+        status: How the run ended.
+        message: One line saying so, with the numbers.
+        iterations: The frozen per-iteration log.
+        contacts: The contact schedule used (detected or given).
+        tau_Nm: (F, nv) joint torques (clipped to the limits; zero on the root rows).
+        contact_forces_N: (F, P, 3) contact force of each point, world axes, N.
+        root_residual: (F, 6) root residual wrench, world axes: force (N), torque about the CoM (N m).
+        infeasible_frames: Frames whose residual exceeds the tolerance at the end.
+    """
+
+    motion: Motion
+    status: OptimizeStatus
+    message: str
+    iterations: tuple[IterationRecord, ...]
+    contacts: ContactSchedule
+    tau_Nm: np.ndarray
+    contact_forces_N: np.ndarray
+    root_residual: np.ndarray
+    infeasible_frames: tuple[int, ...]
+
+    @property
+    def converged(self) -> bool:
+        """True when the status is :attr:`OptimizeStatus.CONVERGED`."""
+        return self.status is OptimizeStatus.CONVERGED

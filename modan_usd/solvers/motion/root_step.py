@@ -1,0 +1,152 @@
+"""The root's correction over the whole motion: one Gauss-Newton step on the root residual.
+
+The six root coordinates are the ones no torque drives: their accelerations
+must be what the contacts (or nothing, in flight) produce. Let ``r_i`` be the
+weighted root residual of frame ``i`` (``W`` of :mod:`.friction`, root origin,
+world axes) and ``u_i`` the root's spatial position change (world axes). A
+rigid change of the root's acceleration by ``(D2 u)_i / h^2`` changes the
+generalized root force by ``M_rr,i`` times it (the composite inertia of the
+whole body at the root), and the residual by ``P_i`` of that, where
+
+    P_i = lambda^2 (B_i B_i^T + lambda^2 I)^-1
+
+is what the contacts cannot absorb: ``B_i`` are the weighted root rows of the
+pyramid edges in the frame's active set (``P = I`` in flight, ``P ~ 0`` for a
+stance whose cones can take any change). With ``G_i = P_i W M_rr,i`` the step
+solves
+
+    min_u  sum_i || r_i + G_i (D2 u)_i / h^2 ||^2 + || K_i (D2 u)_i / h^2 ||^2
+           + sum_i || (x_i + T_i (D2 u)_i / h^2) / l ||^2 + sum_i || N_i u_i ||^2 + mu ||u||^2,
+    u = 0 on held frames,
+
+coupling every frame (held ones included) through the second difference, so
+a velocity jump at a kept key is smoothed into the free frames where the
+contacts can absorb it. ``K_i = sqrt(beta) W M_rr,i`` on frames with contacts
+(Levenberg-Marquardt damping in the force metric) keeps a stance from taking
+more of a change than its cones can plausibly absorb, since ``P_i`` only
+holds while the active set does. The third sum keeps joints within their torque
+limits: ``x_i`` the torque above the limit of each saturated joint and ``T_i``
+its sensitivity to the root's acceleration (:func:`torque_sensitivity`), so a
+hard landing is spread over the frames after it. ``N_i = sqrt(gamma) W M_rr,i / h^2``
+asks each frame to stay near where it is, in the same force units; it anchors a
+motion without held frames (``keys="replace"``) and damps every step. The normal
+equations are block-pentadiagonal (6 x 6 blocks) and solved banded in O(F).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+STENCIL = np.array([1.0, -2.0, 1.0])
+
+
+def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.ndarray, weights: np.ndarray,
+                     regularization: float) -> np.ndarray:
+    """``G_i = P_i W M_rr,i`` in the root frame of each frame.
+
+    Args:
+        M_rr: (F, 6, 6) root block of the joint-space inertia.
+        root_columns: (F, 6, m) root rows of the pyramid-edge generalized forces (unweighted).
+        free_sets: (F, m) active sets of the distribution.
+        weights: (6,) root row weights ``W``.
+        regularization: ``lambda`` of the distribution.
+
+    Returns:
+        (F, 6, 6).
+    """
+    B = weights[None, :, None] * root_columns * free_sets[:, None, :]
+    lam2 = regularization ** 2
+    P = lam2 * np.linalg.inv(B @ B.transpose(0, 2, 1) + lam2 * np.eye(6))
+    return P @ (weights[:, None] * M_rr)
+
+
+def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, root_columns: np.ndarray,
+                       free_sets: np.ndarray, weights: np.ndarray, regularization: float) -> np.ndarray:
+    """How the joint torques change with a rigid change of the root acceleration, contact forces adapting.
+
+    ``d tau = (S M_{:,r} - B_j B~^T (B~ B~^T + lambda^2 I)^-1 W M_rr) da_r`` with ``B~ = W B_r`` the
+    weighted root rows of the active edges and ``B_j`` their joint rows: the root's inertial force
+    change, minus what the redistributed contact forces take through the joints.
+
+    Args:
+        M: (F, nv, nv) joint-space inertia.
+        root_v: First velocity index of the root.
+        joint_columns: (F, nj, m) joint rows of the edges' generalized forces.
+        root_columns: (F, 6, m) root rows of the same.
+        free_sets: (F, m) active sets.
+        weights: (6,) root row weights ``W``.
+        regularization: ``lambda``.
+
+    Returns:
+        (F, nj, 6) in the root frame.
+    """
+    r = slice(root_v, root_v + 6)
+    joints = np.ones(M.shape[1], dtype=bool)
+    joints[r] = False
+    Bt = weights[None, :, None] * root_columns * free_sets[:, None, :]
+    Bj = joint_columns * free_sets[:, None, :]
+    lam2 = regularization ** 2
+    inner = np.linalg.inv(Bt @ Bt.transpose(0, 2, 1) + lam2 * np.eye(6))
+    return M[:, joints][:, :, r] - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M[:, r, r])
+
+
+def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proximity: np.ndarray | None = None,
+              smallest: float = 1e-9) -> np.ndarray:
+    """The Gauss-Newton root step.
+
+    Args:
+        G: (F, K, 6) row sensitivities to the root acceleration (world axes): the weighted root
+            residual, any torque-excess rows and damping rows.
+        r: (F, K) their current values (zero for damping rows).
+        held: (F,) frames whose root stays fixed.
+        h: Time step, s.
+        proximity: (F, 6, 6) optional ``N_i``: adds ``||N_i u_i||^2``, a wish to stay near (Levenberg-Marquardt).
+        smallest: ``mu`` relative to the largest diagonal entry of the normal matrix.
+
+    Returns:
+        (F, 6) root changes (linear m, angular rad), world axes; zero on held frames.
+    """
+    F = r.shape[0]
+    Gt = G.transpose(0, 2, 1)
+    H = Gt @ G / h ** 4
+    g = (Gt @ r[..., None])[..., 0] / h ** 2
+    # rows 0 and 1 share the stencil centred on frame 1, rows F-2 and F-1 the one on F-2
+    Hc, gc = H[1:-1].copy(), g[1:-1].copy()
+    Hc[0] += H[0]
+    Hc[-1] += H[-1]
+    gc[0] += g[0]
+    gc[-1] += g[-1]
+    n_c = F - 2
+    blocks = np.zeros((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
+    rhs = np.zeros((F, 6))
+    if proximity is not None:
+        blocks[0] += proximity.transpose(0, 2, 1) @ proximity
+    for a in range(3):
+        rhs[a:a + n_c] -= STENCIL[a] * gc
+        for b in range(a, 3):
+            blocks[b - a, a:a + n_c] += STENCIL[a] * STENCIL[b] * Hc
+    free = np.flatnonzero(~np.asarray(held, dtype=bool))
+    u = np.zeros((F, 6))
+    n = free.size
+    if n == 0:
+        return u
+    index = -np.ones(F, dtype=int)
+    index[free] = np.arange(n)
+    upper = 6 * 2 + 5
+    ab = np.zeros((upper + 1, 6 * n))
+    diag_max = max(float(np.einsum("fii->", blocks[0][free]) / (6 * n)), 1e-300)
+    ii, jj = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
+    for o in range(3):
+        p = np.arange(F - o)
+        keep = ~held[p] & ~held[p + o]
+        p = p[keep]
+        rows = 6 * index[p][:, None, None] + ii
+        cols = 6 * index[p + o][:, None, None] + jj
+        vals = blocks[o][p]
+        if o == 0:
+            vals = vals + smallest * diag_max * np.eye(6)
+        upper_part = rows <= cols  # every entry of an off-diagonal block; the upper half of a diagonal one
+        ab[upper + rows[upper_part] - cols[upper_part], cols[upper_part]] += vals[upper_part]
+    u[free] = solveh_banded(ab, rhs[free].ravel(), check_finite=False).reshape(n, 6)
+    return u

@@ -1,0 +1,104 @@
+"""Manifold finite differences against motions whose velocities and accelerations are known in closed form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from motions import humanoid
+from scipy.spatial.transform import Rotation
+
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion.finite_differences import point_derivatives, velocities_accelerations
+from modan_usd.solvers.motion.layout import joint_layout
+
+FPS = 60.0
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return humanoid()
+
+
+def _frames(n=40):
+    return np.arange(n) / FPS
+
+
+def test_constant_body_velocity_is_exact(kin):
+    """Integrating a constant twist (screw for the root, constant rates for joints) gives v exactly, a = 0."""
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=kin.nv) * 0.5
+    q0 = pin.neutral(kin.model)
+    Q = np.array([pin.integrate(kin.model, q0, v * t) for t in _frames()])
+    V, A = velocities_accelerations(kin, Q, FPS)
+    np.testing.assert_allclose(V, np.tile(v, (len(Q), 1)), atol=1e-9)
+    np.testing.assert_allclose(A, 0.0, atol=1e-6)
+
+
+def test_quadratic_angles_and_free_fall_root(kin):
+    """Revolute angles theta(t) = a t^2 / 2 and a non-rotating root falling under g: exact accelerations."""
+    layout = joint_layout(kin)
+    t = _frames()
+    Q = np.tile(pin.neutral(kin.model), (t.size, 1))
+    accel = np.linspace(0.5, 2.0, layout.rev_q.size)
+    Q[:, layout.rev_q] = 0.5 * accel * t[:, None] ** 2
+    Q[:, 1] = 2.0 + 1.0 * t - 0.5 * 9.81 * t ** 2
+    V, A = velocities_accelerations(kin, Q, FPS)
+    np.testing.assert_allclose(A[:, layout.rev_v], np.tile(accel, (t.size, 1)), atol=1e-8)
+    np.testing.assert_allclose(A[:, 1], -9.81, atol=1e-8)
+    inner = slice(1, -1)
+    np.testing.assert_allclose(V[inner, 1], 1.0 - 9.81 * t[inner], atol=1e-9)
+
+
+def test_spherical_joint_spinning_about_a_fixed_axis(kin):
+    layout = joint_layout(kin)
+    slot, vslot = layout.sph_q[0], layout.sph_v[0]
+    axis = np.array([0.3, -0.4, 0.866])
+    axis /= np.linalg.norm(axis)
+    t = _frames()
+    angle = 0.7 * t + 0.5 * 1.3 * t ** 2
+    Q = np.tile(pin.neutral(kin.model), (t.size, 1))
+    Q[:, slot:slot + 4] = Rotation.from_rotvec(angle[:, None] * axis).as_quat()
+    V, A = velocities_accelerations(kin, Q, FPS)
+    inner = slice(1, -1)
+    np.testing.assert_allclose(V[inner, vslot:vslot + 3], (0.7 + 1.3 * t[inner])[:, None] * axis, atol=1e-9)
+    np.testing.assert_allclose(A[inner, vslot:vslot + 3], np.tile(1.3 * axis, (t.size - 2, 1)), atol=1e-8)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(min_value=0, max_value=10_000))
+def test_second_order_accuracy_on_smooth_random_motion(seed):
+    """Halving the step divides the acceleration error by about 4 (central differences)."""
+    kin = humanoid()
+    rng = np.random.default_rng(seed)
+    v0, a0 = rng.normal(size=kin.nv) * 0.3, rng.normal(size=kin.nv) * 0.3
+
+    def error(fps):
+        t = np.arange(-2, 3) / fps
+        Q = np.array([pin.integrate(kin.model, pin.neutral(kin.model), v0 * s + 0.5 * a0 * s * s) for s in t])
+        _, A = velocities_accelerations(kin, Q, fps)
+        # reference: the same curve sampled much finer
+        tf = np.arange(-2, 3) / (fps * 64)
+        Qf = np.array([pin.integrate(kin.model, pin.neutral(kin.model), v0 * s + 0.5 * a0 * s * s) for s in tf])
+        _, Af = velocities_accelerations(kin, Qf, fps * 64)
+        return np.abs(A[2] - Af[2]).max()
+
+    coarse, fine = error(10.0), error(20.0)
+    assert fine <= coarse / 3.0 + 1e-9
+
+
+def test_point_derivatives_of_a_parabola():
+    t = np.arange(10) / 30.0
+    P = np.stack([t, 1.0 - 4.9 * t ** 2, 0 * t], axis=1)
+    V, A = point_derivatives(P, 30.0)
+    np.testing.assert_allclose(A[:, 1], -9.8, atol=1e-9)
+    np.testing.assert_allclose(V[1:-1, 0], 1.0, atol=1e-12)
+
+
+def test_too_few_frames_and_bad_fps(kin):
+    with pytest.raises(InputError, match="at least 2 frames"):
+        velocities_accelerations(kin, kin.neutral()[None], 30.0)
+    with pytest.raises(InputError, match="fps"):
+        velocities_accelerations(kin, np.tile(kin.neutral(), (3, 1)), 0.0)

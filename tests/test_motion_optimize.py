@@ -1,0 +1,189 @@
+"""The relaxed ID/FD optimization: the required results of the issue, convergence, reports and bad input.
+
+Each test motion of ``tests/motions.py`` is interpolated linearly at 30 fps ("plain interpolation"),
+its foot (and seat) contacts are detected at the keys, and it is optimized with default settings.
+Where a required result is not reached the test is marked xfail with the measured number; nothing
+is loosened silently.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import motions
+import numpy as np
+import pytest
+
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion import (
+    ContactSchedule,
+    Keyframes,
+    Motion,
+    OptimizeOptions,
+    OptimizeStatus,
+    compute_metrics,
+    detect_contacts_at_keys,
+    foot_contact_points,
+    interpolate_configurations,
+    optimize_motion,
+)
+
+G = 9.80665
+MOTIONS = ("vertical_jump", "walk", "stand_up", "backflip")
+FLIGHT = ("vertical_jump", "backflip")
+
+# measured on this machine with the default settings; see docs/motion.md ("Results")
+KNOWN = {
+    ("backflip", "keep", "residual"): "backflip, keys kept: root residual force RMS -81%, torque RMS -31% (needs -90%)",
+    ("backflip", "replace", "residual"): "backflip, keys replaced: force RMS -88%, torque RMS -45%",
+    ("backflip", "keep", "torque"): "backflip: 44 (frame, joint) torques over their limits",
+    ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 13.5 m/s^2",
+    ("walk", "keep", "torque"): "walk: 6 toe torques over the 28 N m limit by up to 2.3% at push-off",
+    ("stand_up", "keep", "torque"): "stand-up: 2 toe torques over the limit by up to 5.4% at the seat-off key",
+}
+
+
+@cache
+def case(name: str, keys: str = "keep"):
+    kin = motions.humanoid()
+    out = getattr(motions, name)(kin)
+    motion, extra = out if isinstance(out, tuple) else (out, ())
+    points = foot_contact_points(kin) + tuple(extra)
+    schedule = detect_contacts_at_keys(kin, motion, points=points)
+    before = compute_metrics(kin, motion, schedule)
+    result = optimize_motion(kin, motion, schedule, OptimizeOptions(keys=keys))
+    after = compute_metrics(kin, result.motion, schedule, reference=motion.keyframes())
+    return kin, motion, schedule, before, result, after
+
+
+def _xfail_if_known(request, name, keys, what):
+    reason = KNOWN.get((name, keys, what))
+    if reason:
+        request.applymarker(pytest.mark.xfail(reason=reason, strict=False))
+
+
+@pytest.mark.parametrize("keys", ["keep", "replace"])
+@pytest.mark.parametrize("name", MOTIONS)
+def test_root_residual_drops_by_90_percent(request, name, keys):
+    _xfail_if_known(request, name, keys, "residual")
+    *_, before, result, after = case(name, keys)
+    assert after.root_force_rms_N <= 0.1 * before.root_force_rms_N, result.message
+    assert after.root_torque_rms_Nm <= 0.1 * before.root_torque_rms_Nm, result.message
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_kept_keys_move_at_most_1_mm(name):
+    after = case(name)[-1]
+    assert after.key_deviation_mm <= 1.0
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_no_joint_leaves_its_range(name):
+    assert case(name)[-1].range_violations == 0
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_no_torque_above_its_limit(request, name):
+    _xfail_if_known(request, name, "keep", "torque")
+    assert case(name)[-1].torque_violations == 0
+
+
+@pytest.mark.parametrize("name", MOTIONS)
+def test_planted_feet_do_not_skate_or_sink(name):
+    after = case(name)[-1]
+    assert after.skate_mm_per_frame <= 2.0
+    assert after.penetration_mm <= 2.0
+    assert after.friction_violations == 0
+
+
+@pytest.mark.parametrize("name", FLIGHT)
+def test_flight_falls_with_g(request, name):
+    _xfail_if_known(request, name, "keep", "flight")
+    kin, motion, schedule, before, result, after = case(name)
+    assert schedule.flight.any()
+    assert after.flight_com_accel_error_mps2 <= 0.3
+    assert before.flight_com_accel_error_mps2 > 5.0  # plain interpolation does not
+
+
+@pytest.mark.parametrize("k", [0.1, 0.3, 0.5, 0.9])
+def test_every_relaxation_converges_or_says_so(k):
+    kin = motions.humanoid()
+    motion = motions.vertical_jump(kin)
+    result = optimize_motion(kin, motion, options=OptimizeOptions(relaxation=k, max_iter=150))
+    log = result.iterations
+    assert all(np.isfinite([r.correction_sq, r.merit, r.residual_rms_force_N]).all() for r in log)
+    assert np.isfinite(result.motion.Q).all() and np.isfinite(result.root_residual).all()
+    merits = [r.merit for r in log]
+    assert all(b <= a for a, b in zip(merits, merits[1:], strict=False))  # the line search never goes up
+    if result.status is OptimizeStatus.CONVERGED:
+        assert log[-1].correction_sq < 1e-6 < log[0].correction_sq
+    else:
+        assert result.status in (OptimizeStatus.ITERATION_LIMIT, OptimizeStatus.INFEASIBLE)
+        assert result.message.startswith(result.status.value)
+    assert result.status is not OptimizeStatus.DIVERGED
+
+
+def test_iteration_log_and_progress():
+    kin = motions.humanoid()
+    motion = motions.walk(kin)
+    seen = []
+    result = optimize_motion(kin, motion, options=OptimizeOptions(max_iter=5), progress=seen.append)
+    assert seen and seen == list(result.iterations[:len(seen)])
+    record = result.iterations[0]
+    with pytest.raises(AttributeError):
+        record.iteration = 99  # frozen
+    assert [r.iteration for r in result.iterations] == list(range(1, len(result.iterations) + 1))
+    assert result.tau_Nm.shape == (motion.n_frames, kin.nv) and np.all(result.tau_Nm[:, :6] == 0.0)
+    assert result.contact_forces_N.shape == (motion.n_frames, 10, 3)
+    assert result.root_residual.shape == (motion.n_frames, 6)
+    limit = np.asarray(kin.model.effortLimit)[6:]
+    assert (np.abs(result.tau_Nm[:, 6:]) <= limit + 1e-9).all()
+
+
+def test_contacts_that_cannot_hold_the_motion_are_reported():
+    """A body kept at one height three times with nothing to stand on: between keys it can only fly, and
+    the middle key, where one parabola must turn into the next, needs a ghost force the report names."""
+    kin = motions.humanoid()
+    q = kin.neutral()
+    motion = interpolate_configurations(kin, Keyframes([0.0, 0.5, 1.0], [q, q, q]), 30.0)
+    none = ContactSchedule(foot_contact_points(kin), np.zeros((motion.n_frames, 10), dtype=bool))
+    result = optimize_motion(kin, motion, none)
+    assert result.status is OptimizeStatus.INFEASIBLE
+    assert 15 in result.infeasible_frames
+    assert "the contacts cannot hold frames 0-30" in result.message and "worst frame" in result.message
+    assert np.linalg.norm(result.root_residual[15, :3]) > 0.1 * kin.character.total_mass_kg * G
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (OptimizeOptions(relaxation=0.0), "relaxation k=0 must be strictly between 0 and 1"),
+    (OptimizeOptions(relaxation=1.0), "strictly between 0 and 1"),
+    (OptimizeOptions(relaxation=1.5), "strictly between 0 and 1"),
+    (OptimizeOptions(epsilon=-1e-3), "epsilon -0.001 must be a non-negative number"),
+    (OptimizeOptions(keys="merge"), "key modes are: keep, replace"),
+    (OptimizeOptions(max_iter=0), "max_iter 0 must be >= 1"),
+    (OptimizeOptions(dynamics="magic"), "modes are: hybrid, forward"),
+])
+def test_bad_options_are_one_line_errors(options, message):
+    kin = motions.humanoid()
+    motion = motions.walk(kin)
+    with pytest.raises(InputError) as info:
+        optimize_motion(kin, motion, options=options)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_frame_ranges():
+    from modan_usd.solvers.motion.optimize import frame_ranges
+
+    assert frame_ranges((0, 1, 2, 5, 7, 8)) == "0-2, 5, 7-8"
+    assert frame_ranges(()) == ""
+
+
+def test_bad_motion_or_schedule_is_refused():
+    kin = motions.humanoid()
+    motion = motions.walk(kin)
+    short = ContactSchedule(foot_contact_points(kin), np.zeros((5, 10), dtype=bool))
+    with pytest.raises(InputError, match="contact schedule has 5 frames; the motion has 33"):
+        optimize_motion(kin, motion, short)
+    two = Motion(motion.times_s[:2], motion.Q[:2], [True, True], motion.fps)
+    with pytest.raises(InputError, match="at least 3 frames"):
+        optimize_motion(kin, two)

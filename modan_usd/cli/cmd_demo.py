@@ -59,10 +59,19 @@ def run(args: argparse.Namespace) -> int:
     failed |= summary["pose"]["status"] != "converged"
     message(f"demo: posed humanoid54 (left hand reaching, both feet pinned): {summary['pose']['status']}, "
             f"wrote {out / 'pose.usda'}")
+    summary["jump"] = _jump(out)
+    failed |= summary["jump"]["metrics_after"]["range_violations"] > 0
+    summary["playblast"] = _playblast(out / "jump.usda", out)
     _write_json(out / "summary.json", summary)
     lines = [f"demo output in {out.resolve()}:"]
     lines += [f"  {name}: {e['dof']} DOF, {e['links']} links, {e['total_mass_kg']:.2f} kg, {e['height_m']:.3f} m"
               for name, e in summary["characters"].items()]
+    jump = summary["jump"]
+    lines.append(f"  jump: {jump['frames']} frames from {jump['keys']} keys, optimize {jump['status']}, root residual "
+                 f"{jump['metrics_before']['root_force_rms_N']:.1f} -> {jump['metrics_after']['root_force_rms_N']:.2f} N "
+                 f"RMS, {jump['contacts_per_frame_max']} ground contacts at most")
+    if summary["playblast"].get("contact_sheet"):
+        lines.append(f"  playblast: {out / 'playblast'}, contact sheet {out / summary['playblast']['contact_sheet']}")
     lines.append(f"  summary: {out / 'summary.json'}")
     emit(args, summary, "\n".join(lines))
     return EXIT_FAILED if failed else 0
@@ -89,6 +98,62 @@ def _pose(character_path: Path, layer_path: Path) -> dict[str, Any]:
     save_edit_layer(stage, layer_path, character_path)
     return {"status": report.status.value, "iterations": report.iterations, "layer": layer_path.name,
             "residuals_m": {r.label: r.position_error_m for r in report.residuals}}
+
+
+def _jump(out: Path) -> dict[str, Any]:
+    """Keys of a vertical jump -> dynamic interpolation -> relaxed dynamics optimization -> contacts."""
+    import numpy as np
+
+    from modan_usd.character.pinocchio_model import build_model
+    from modan_usd.solvers.collision import build_scene, query_motion
+    from modan_usd.solvers.motion import compute_metrics, interpolate_dynamic, optimize_motion
+    from modan_usd.solvers.motion.examples import vertical_jump
+    from modan_usd.usd.character_reader import read_character
+    from modan_usd.usd.motion_stage import write_results
+    from modan_usd.usd.pose_io import write_poses
+    from modan_usd.usd.stage_io import open_edit_stage, save_edit_layer
+
+    base = out / "humanoid54.usda"
+    stage = open_edit_stage(base, out / "jump_keys.usda")
+    kin = build_model(read_character(stage))
+    tcps = float(stage.GetTimeCodesPerSecond())
+    keys = vertical_jump(kin).keyframes()
+    write_poses(stage, kin, keys.times_s * tcps, keys.Q, key=True)
+    save_edit_layer(stage, out / "jump_keys.usda", base)
+    message(f"demo: wrote {keys.n_keys} jump keys to {out / 'jump_keys.usda'}")
+    motion, _ = interpolate_dynamic(kin, keys, tcps)
+    stage = open_edit_stage(out / "jump_keys.usda", out / "jump_interp.usda")
+    write_poses(stage, kin, motion.times_s * tcps, motion.Q)
+    save_edit_layer(stage, out / "jump_interp.usda", out / "jump_keys.usda")
+    before = compute_metrics(kin, motion, reference=keys)
+    result = optimize_motion(kin, motion)
+    after = compute_metrics(kin, result.motion, result.contacts, reference=keys)
+    stage = open_edit_stage(out / "jump_interp.usda", out / "jump.usda")
+    anim = write_poses(stage, kin, motion.times_s * tcps, result.motion.Q)
+    write_results(stage, anim, motion.times_s * tcps, result.tau_Nm, result.contact_forces_N, result.contacts.active,
+                  result.root_residual, [p.name for p in result.contacts.points])
+    save_edit_layer(stage, out / "jump.usda", out / "jump_interp.usda")
+    contacts, _ = query_motion(build_scene(kin, self_collision=False), result.motion.Q, 0.005)
+    per_frame = contacts.count_per_frame()
+    message(f"demo: jump optimized ({result.message}); wrote {out / 'jump.usda'}")
+    return {"frames": motion.n_frames, "keys": keys.n_keys, "status": result.status.value, "message": result.message,
+            "metrics_before": before.as_dict(), "metrics_after": after.as_dict(), "layer": "jump.usda",
+            "contacts_per_frame_max": int(np.max(per_frame)) if per_frame.size else 0}
+
+
+def _playblast(stage_path: Path, out: Path) -> dict[str, Any]:
+    """A PNG playblast and contact sheet of the jump, when the viewer extra and EGL are available."""
+    try:
+        from modan_usd.cli.cmd_render import render_stage
+
+        (out / "playblast").mkdir(exist_ok=True)
+        summary = render_stage(stage_path, out / "playblast" / "frame.####.png", size=(640, 360),
+                               contact_sheet=out / "contact_sheet.png", overlays="joints,com")
+    except (ImportError, InputError) as exc:
+        message(f"demo: playblast skipped ({exc})")
+        return {"skipped": str(exc)}
+    message(f"demo: playblast in {out / 'playblast'}, contact sheet {out / 'contact_sheet.png'}")
+    return {"frames": summary.get("frames", summary.get("n_frames")), "contact_sheet": "contact_sheet.png"}
 
 
 def _check(path: Path) -> dict[str, Any]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from modan_usd_viewer.pose import bracket, interpolate_rigid
 
 if TYPE_CHECKING:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import moderngl
 import numpy as np
+
 from modan_usd_viewer import primitives
 from modan_usd_viewer.scene import MeshBatch
 

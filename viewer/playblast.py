@@ -22,12 +22,12 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+
+from modan_usd.errors import InputError
 from modan_usd_viewer.camera import Camera, view_matrix, view_projection
 from modan_usd_viewer.images import contact_sheet, image_kind, smpte_timecode, thumbnail, write_image
 from modan_usd_viewer.renderer import Renderer
 from modan_usd_viewer.scene import Scene
-
-from modan_usd.errors import InputError
 
 _HASHES = re.compile(r"#+")
 

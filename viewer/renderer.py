@@ -27,13 +27,13 @@ from dataclasses import dataclass
 
 import moderngl
 import numpy as np
+
+from modan_usd.errors import ModanError
 from modan_usd_viewer import primitives, shaders
 from modan_usd_viewer.camera import Camera, view_projection
 from modan_usd_viewer.gpu import BatchGPU, InstancedPrimitive, LineSet, set_uniform
 from modan_usd_viewer.overlays import build_overlays, ghost_times
 from modan_usd_viewer.scene import Scene
-
-from modan_usd.errors import ModanError
 
 FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 

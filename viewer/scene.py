@@ -15,6 +15,7 @@ from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from modan_usd_viewer.overlays import Overlays
 from modan_usd_viewer.pose import apply, decompose_trs, forward_kinematics, interpolate_locals, rigid_part, skin_points
 

@@ -67,9 +67,9 @@ def run(args: argparse.Namespace) -> int:
     lines += [f"  {name}: {e['dof']} DOF, {e['links']} links, {e['total_mass_kg']:.2f} kg, {e['height_m']:.3f} m"
               for name, e in summary["characters"].items()]
     jump = summary["jump"]
+    rms = (jump["metrics_before"]["root_force_rms_N"], jump["metrics_after"]["root_force_rms_N"])
     lines.append(f"  jump: {jump['frames']} frames from {jump['keys']} keys, optimize {jump['status']}, root residual "
-                 f"{jump['metrics_before']['root_force_rms_N']:.1f} -> {jump['metrics_after']['root_force_rms_N']:.2f} N "
-                 f"RMS, {jump['contacts_per_frame_max']} ground contacts at most")
+                 f"{rms[0]:.1f} -> {rms[1]:.2f} N RMS, {jump['contacts_per_frame_max']} ground contacts at most")
     if summary["playblast"].get("contact_sheet"):
         lines.append(f"  playblast: {out / 'playblast'}, contact sheet {out / summary['playblast']['contact_sheet']}")
     lines.append(f"  summary: {out / 'summary.json'}")

@@ -7,8 +7,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from modan_usd.cli.common import EXIT_FAILED, add_json, emit, message, positive_float
 from modan_usd.errors import InputError
 

@@ -159,13 +159,12 @@ def render_stage(stage_path: str | os.PathLike[str], output: str | os.PathLike[s
     if msaa < 1:
         raise InputError(f"--msaa {msaa} must be >= 1")
     pb = _viewer()
+    from modan_usd.usd.render_io import read_camera, read_render_data
+    from modan_usd.usd.stage_io import open_stage
     from modan_usd_viewer.images import image_kind
     from modan_usd_viewer.overlays import Overlays
     from modan_usd_viewer.renderer import Renderer, RenderStyle
     from modan_usd_viewer.scene import Scene
-
-    from modan_usd.usd.render_io import read_camera, read_render_data
-    from modan_usd.usd.stage_io import open_stage
 
     shown = Overlays.parse(overlays, trail_joints=tuple(n.strip() for n in (trail_joints or "").split(",")
                                                         if n.strip()))

@@ -2,6 +2,8 @@
 
 from modan_usd.usd.schema_registration import plugin_dir, register_schemas
 
+__all__ = ["plugin_dir", "register_schemas", "usd_version"]
+
 register_schemas()
 
 

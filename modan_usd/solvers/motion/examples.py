@@ -38,15 +38,18 @@ G = 9.80665
 
 
 def Rx(angle: float) -> Rotation:
+    """Rotation about +X by ``angle`` rad."""
     return Rotation.from_rotvec([angle, 0.0, 0.0])
 
 
 def Rz(angle: float) -> Rotation:
+    """Rotation about +Z by ``angle`` rad."""
     return Rotation.from_rotvec([0.0, 0.0, angle])
 
 
 @lru_cache(maxsize=4)
 def humanoid(dof: int = 54) -> KinematicModel:
+    """The kinematic model of a 1.75 m, 70 kg preset (cached)."""
     return build_model(build_humanoid(dof, 1.75, 70.0))
 
 

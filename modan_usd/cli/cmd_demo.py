@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
             f"wrote {out / 'pose.usda'}")
     summary["jump"] = _jump(out)
     failed |= summary["jump"]["metrics_after"]["range_violations"] > 0
+    summary["retarget"] = _retarget(out)
     summary["playblast"] = _playblast(out / "jump.usda", out)
     _write_json(out / "summary.json", summary)
     lines = [f"demo output in {out.resolve()}:"]
@@ -70,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
     rms = (jump["metrics_before"]["root_force_rms_N"], jump["metrics_after"]["root_force_rms_N"])
     lines.append(f"  jump: {jump['frames']} frames from {jump['keys']} keys, optimize {jump['status']}, root residual "
                  f"{rms[0]:.1f} -> {rms[1]:.2f} N RMS, {jump['contacts_per_frame_max']} ground contacts at most")
+    rt = summary["retarget"]
+    lines.append(f"  retarget: the jump on a 2x character, {rt.get('frames')} frames (Froude), "
+                 f"{rt.get('links_fixed_by_hand')} links fixed by hand, contacts held: "
+                 f"{rt.get('metrics', {}).get('contacts_held')}")
     if summary["playblast"].get("contact_sheet"):
         lines.append(f"  playblast: {out / 'playblast'}, contact sheet {out / summary['playblast']['contact_sheet']}")
     lines.append(f"  summary: {out / 'summary.json'}")
@@ -139,6 +144,35 @@ def _jump(out: Path) -> dict[str, Any]:
     return {"frames": motion.n_frames, "keys": keys.n_keys, "status": result.status.value, "message": result.message,
             "metrics_before": before.as_dict(), "metrics_after": after.as_dict(), "layer": "jump.usda",
             "contacts_per_frame_max": int(np.max(per_frame)) if per_frame.size else 0}
+
+
+def _cli_json(argv: list[str]) -> tuple[int, dict[str, Any]]:
+    """Run another ``modan`` subcommand in-process with ``--json`` and return its exit code and object."""
+    import contextlib
+    import io
+
+    from modan_usd.cli.main import main
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        code = main([*argv, "--json"])
+    text = buffer.getvalue().strip()
+    return code, (json.loads(text) if text.startswith("{") else {})
+
+
+def _retarget(out: Path) -> dict[str, Any]:
+    """The jump on a character twice the size (3.5 m, 8x the mass), with Froude time scaling."""
+    from modan_usd.character.humanoid import build_humanoid
+    from modan_usd.usd.character_writer import write_character
+    from modan_usd.usd.stage_io import new_stage, save_stage_as
+
+    stage = new_stage()
+    write_character(stage, build_humanoid(54, 3.5, 560.0, name="Giant"))
+    save_stage_as(stage, out / "giant54.usda")
+    code, report = _cli_json(["retarget", str(out / "jump.usda"), "--to", str(out / "giant54.usda"),
+                              "-o", str(out / "jump_giant.usda"), "--time-scale", "froude"])
+    message(f"demo: retargeted the jump to a 2x character (exit {code}), wrote {out / 'jump_giant.usda'}")
+    return {"exit": code, "layer": "jump_giant.usda"} | {k: v for k, v in report.items() if not isinstance(v, list)}
 
 
 def _playblast(stage_path: Path, out: Path) -> dict[str, Any]:

@@ -62,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     summary["jump"] = _jump(out)
     failed |= summary["jump"]["metrics_after"]["range_violations"] > 0
     summary["retarget"] = _retarget(out)
+    summary["impulse"] = _impulse(out)
     summary["playblast"] = _playblast(out / "jump.usda", out)
     _write_json(out / "summary.json", summary)
     lines = [f"demo output in {out.resolve()}:"]
@@ -75,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
     lines.append(f"  retarget: the jump on a 2x character, {rt.get('frames')} frames (Froude), "
                  f"{rt.get('links_fixed_by_hand')} links fixed by hand, contacts held: "
                  f"{rt.get('metrics', {}).get('contacts_held')}")
+    hit = summary["impulse"]
+    lines.append(f"  impulse: walking character hit on the head, exit {hit['exit']}, layer {hit['layer']}")
     if summary["playblast"].get("contact_sheet"):
         lines.append(f"  playblast: {out / 'playblast'}, contact sheet {out / summary['playblast']['contact_sheet']}")
     lines.append(f"  summary: {out / 'summary.json'}")
@@ -173,6 +176,26 @@ def _retarget(out: Path) -> dict[str, Any]:
                               "-o", str(out / "jump_giant.usda"), "--time-scale", "froude"])
     message(f"demo: retargeted the jump to a 2x character (exit {code}), wrote {out / 'jump_giant.usda'}")
     return {"exit": code, "layer": "jump_giant.usda"} | {k: v for k, v in report.items() if not isinstance(v, list)}
+
+
+def _impulse(out: Path) -> dict[str, Any]:
+    """The paper's Table 3 case in one command: a walking character hit on the head."""
+    from modan_usd.character.pinocchio_model import build_model
+    from modan_usd.solvers.motion.examples import walk
+    from modan_usd.usd.character_reader import read_character
+    from modan_usd.usd.pose_io import write_poses
+    from modan_usd.usd.stage_io import open_edit_stage, save_edit_layer
+
+    base = out / "humanoid54.usda"
+    stage = open_edit_stage(base, out / "walk.usda")
+    kin = build_model(read_character(stage))
+    motion = walk(kin, steps=6)
+    write_poses(stage, kin, motion.times_s * float(stage.GetTimeCodesPerSecond()), motion.Q)
+    save_edit_layer(stage, out / "walk.usda", base)
+    code, report = _cli_json(["impulse", str(out / "walk.usda"), "--link", "Head", "--at", "0.5",
+                              "--impulse", "6,0,-4", "-o", str(out / "walk_hit.usda")])
+    message(f"demo: hit the walking character on the head (exit {code}), wrote {out / 'walk_hit.usda'}")
+    return {"exit": code, "layer": "walk_hit.usda"} | {k: v for k, v in report.items() if not isinstance(v, list)}
 
 
 def _playblast(stage_path: Path, out: Path) -> dict[str, Any]:

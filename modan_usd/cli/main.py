@@ -28,6 +28,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "modan_usd.cli.cmd_view",
     "modan_usd.cli.cmd_bvh",
     "modan_usd.cli.cmd_retarget",
+    "modan_usd.cli.cmd_impulse",
 )
 
 

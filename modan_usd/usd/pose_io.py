@@ -43,14 +43,15 @@ def write_poses(stage: Usd.Stage, kin: KinematicModel, times: np.ndarray, Q: np.
     Returns:
         Path of the SkelAnimation written.
     """
-    times = np.atleast_1d(np.asarray(times, dtype=float))
+    # seconds x time codes per second lands a hair off the stage's codes (15.000000000000002): snap
+    times = np.round(np.atleast_1d(np.asarray(times, dtype=float)), 9)
     Q = np.atleast_2d(Q)
     old_anim = animation_of(stage, prim_path)
     old_times = sample_times(stage, prim_path)
     keys = read_key_times(old_anim)
     if old_times.size:
         _, Q_old = read_motion(stage, kin, old_times, prim_path)
-        keep = ~np.isin(old_times, times)
+        keep = ~np.isclose(old_times[:, None], times[None, :], rtol=0.0, atol=1e-6).any(axis=1)
         all_times = np.concatenate([old_times[keep], times])
         all_Q = np.concatenate([Q_old[keep], Q])
         order = np.argsort(all_times)

@@ -48,7 +48,7 @@ def test_interpolate_optimize_metrics(tmp_path, keyed):
     b, a = report["metrics_before"], report["metrics_after"]
     assert a["root_force_rms_N"] <= 0.1 * b["root_force_rms_N"]
     assert a["key_deviation_mm"] <= 1.0 and a["range_violations"] == 0
-    assert (tmp_path / "opt.report.json").exists()
+    assert (tmp_path / "opt.report.json").exists() and (tmp_path / "opt.report.png").exists()
     results = read_results(open_stage(optimized))
     assert results is not None and results["contact_forces_N"].shape[0] == 52
     assert np.isfinite(results["contact_forces_N"]).all()

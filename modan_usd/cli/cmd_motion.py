@@ -7,6 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from modan_usd.cli.common import EXIT_FAILED, add_json, emit, message, positive_float
 from modan_usd.errors import InputError
 
@@ -135,14 +137,30 @@ def run_optimize(args: argparse.Namespace) -> int:
                   result.contacts.active, result.root_residual, [p.name for p in result.contacts.points])
     payload["layer"] = str(save_edit_layer(edit, args.layer, args.stage))
     report_path = Path(args.layer).with_suffix(".report.json")
-    report_path.write_text(json.dumps(payload, indent=2, default=float) + "\n")
     payload["report"] = str(report_path)
+    payload["plot"] = _plot(Path(args.layer).with_suffix(".report.png"), motion, result)
+    tmp = report_path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(payload, indent=2, default=float) + "\n")
+    tmp.replace(report_path)
     lines = [f"optimize: {result.message}", f"{'metric':<30} {'before':>12} {'after':>12}"]
     for key, value in before.as_dict().items():
         lines.append(f"{key:<30} {_fmt(value):>12} {_fmt(after.as_dict()[key]):>12}")
     lines.append(f"wrote {payload['layer']} and {report_path}")
     emit(args, payload, "\n".join(lines))
     return 0 if result.converged else EXIT_FAILED
+
+
+def _plot(path: Path, motion: Any, result: Any) -> str | None:
+    """The PNG plot next to the report (needs matplotlib, in the ``[viewer]`` extra)."""
+    try:
+        from modan_usd_viewer.report_plot import plot_optimization
+    except ImportError as exc:
+        message(f"optimize: no plot ({exc}); install 'modan-usd[viewer]' for it")
+        return None
+    correction = np.array([r.correction_sq for r in result.iterations])
+    plot_optimization(path, motion.times_s, result.root_residual, result.tau_Nm, result.contact_forces_N,
+                      correction, title=result.message[:90])
+    return str(path)
 
 
 def _fmt(value: Any) -> str:

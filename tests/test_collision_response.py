@@ -179,3 +179,13 @@ def test_a_falling_body_settles_on_the_ground(kin54):
     assert abs(low[-1]) <= 0.002  # resting on the ground, not above it
     np.testing.assert_allclose(out[-5:], np.tile(out[-1], (5, 1)), atol=2e-3)  # and no longer moving
     np.testing.assert_allclose(out[:, 7:], np.tile(q0[7:], (F, 1)))  # the joints kept the motion's pose
+
+
+def test_a_standing_character_dropped_lands_on_its_soles(kin54):
+    """With feet that lie on the ground (heel to toes), a standing drop lands upright, not tipping over."""
+    scene = build_scene(kin54, self_collision=False)
+    q0 = kin54.neutral()
+    q0[1] = 0.3  # 30 cm above its rest height
+    out, report = simulate_contact_response(scene, np.tile(q0, (46, 1)), 1 / 30, substeps=6)
+    assert report.status == "settled" and report.depth_m.max() <= 0.002
+    np.testing.assert_allclose(out[-1, :7], kin54.neutral()[:7], atol=2e-3)  # back on the ground, upright

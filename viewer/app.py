@@ -21,13 +21,15 @@ import moderngl
 import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
-from modan_usd_viewer import panels, picking
+from modan_usd.errors import ModanError
+from modan_usd_viewer import panels, picking, plots
+from modan_usd_viewer.jobs import JobRunner, MotionOutcome, apply_outcome, interpolate_job, optimize_job
 from modan_usd_viewer.recording import write_times
 from modan_usd_viewer.state import Document, PoseDrag, ViewerState, advance_time, point_on_view_plane
 from modan_usd_viewer.viewport import EditableScene, Viewport, local_transforms_of_q, skeleton_of
 
 SIDE_WIDTH = 330
-TIMELINE_HEIGHT = 64
+TIMELINE_HEIGHT = 92
 FIXED_DT_S = 1.0 / 30.0
 AUTOSAVE_S = 30.0
 
@@ -65,6 +67,14 @@ class App:
         self.recording_drag = False
         self.error: str | None = None
         self.messages: list[str] = []
+        self.attr_pending: dict[tuple[str, str], Any] = {}
+        self.jobs = JobRunner()
+        self.outcome: MotionOutcome | None = None
+        self.job_report = ""
+        self.optimize_iterations = 100
+        self.keys = doc.key_times()
+        self.plot_cache: Any = None
+        self.widget_rects: dict[str, tuple[float, float, float, float]] = {}
         self._last_autosave = time.monotonic()
         self._build_scene()
 
@@ -129,6 +139,9 @@ class App:
         """Grab a link at the mouse: start the IK drag (and a recording span while recording and playing)."""
         if self.doc.kin is None:
             return
+        if self.jobs.busy:
+            self.state.status = f"wait for {self.jobs.job.name} to finish"  # type: ignore[union-attr]
+            return
         s, rec = self.state, self.doc.recording
         self.recording_drag = s.recording and s.playing
         if not self.recording_drag:
@@ -175,6 +188,8 @@ class App:
         self.state.status = f"{drag.link}: {len(span.poses)} frame(s) {first:g}..{last:g} into the layer"
 
     def _refresh(self) -> None:
+        self.keys = self.doc.key_times()
+        self.plot_cache = None
         self.doc.reread_render_data()
         overlays = self.scene.overlays
         self._build_scene()
@@ -182,6 +197,9 @@ class App:
 
     def undo(self) -> None:
         """Undo the last recorded span (its frames get the poses under it back)."""
+        if self.jobs.busy:
+            self.state.status = "busy: wait for the running job"
+            return
         span = self.doc.recording.undo()
         if span is None:
             self.state.status = "nothing to undo"
@@ -193,6 +211,9 @@ class App:
 
     def redo(self) -> None:
         """Redo the last undone span."""
+        if self.jobs.busy:
+            self.state.status = "busy: wait for the running job"
+            return
         span = self.doc.recording.redo()
         if span is None:
             self.state.status = "nothing to redo"
@@ -201,6 +222,107 @@ class App:
         self.doc.dirty = True
         self._refresh()
         self.state.status = f"redid {span.label}"
+
+    def set_attribute(self, link: str, attr: str, value: Any) -> bool:
+        """Write a link attribute into the edit layer (a refused value is said in the status line)."""
+        try:
+            self.doc.set_attribute(link, attr, value)
+        except ModanError as exc:
+            self.state.status = f"refused: {exc}"
+            return False
+        self.state.status = f"{link} {attr} = {value} (in the layer)"
+        return True
+
+    def revert_attribute(self, link: str, attr: str) -> bool:
+        """Clear the edit layer's value of a link attribute (the weaker opinion shows)."""
+        try:
+            cleared = self.doc.revert_attribute(link, attr)
+        except ModanError as exc:
+            self.state.status = f"revert failed: {exc}"
+            return False
+        self.state.status = f"{link} {attr} reverted" if cleared else f"{link} {attr}: no override to revert"
+        return cleared
+
+    # ------------------------------------------------------------------ keys and motion jobs
+
+    def add_key(self) -> None:
+        """Key the shown pose at the current frame (written into the layer)."""
+        if not self._motion_editable():
+            return
+        t = self.doc.add_key(self.state.time)
+        self.state.time, self.state.playing = t, False
+        self._refresh()
+        self.state.status = f"key at {t:g}"
+
+    def delete_key(self) -> None:
+        """Unmark the key at the current frame."""
+        if not self._motion_editable():
+            return
+        t = self.doc.delete_key(self.state.time)
+        if t is None:
+            self.state.status = f"no key at {self.doc.recording.snap(self.state.time):g}"
+            return
+        self._refresh()
+        self.state.status = f"deleted the key at {t:g}"
+
+    def run_interpolate(self) -> None:
+        """Interpolate the keys in the background (``modan interpolate``'s solver)."""
+        self._start_job("interpolate", lambda: interpolate_job(self.doc.edit_stage, self.doc.character))
+
+    def run_optimize(self) -> None:
+        """Optimize the motion's dynamics in the background (``modan optimize``'s solver)."""
+        self._start_job("optimize", lambda: optimize_job(self.doc.edit_stage, self.doc.character,
+                                                         max_iter=self.optimize_iterations))
+
+    def _motion_editable(self) -> bool:
+        if self.doc.kin is None:
+            self.state.status = self.doc.problem or "no character"
+            return False
+        if self.jobs.busy or self.drag is not None:
+            self.state.status = "busy: wait for the running job or drag"
+            return False
+        return True
+
+    def _start_job(self, name: str, prepare: Any) -> None:
+        if not self._motion_editable():
+            return
+        try:
+            work = prepare()  # reads the stage here, on the main thread
+        except ModanError as exc:
+            self.job_report = f"{name}: {exc}"
+            self.state.status = f"{name} refused: {exc}"
+            return
+        self.state.playing = False
+        self.jobs.start(name, work)
+        self.job_report = f"{name} running"
+        self.state.status = f"{name} running in the background"
+
+    def poll_jobs(self, *, wait_s: float = 0.0) -> None:
+        """Take a finished job's result: write it into the layer, reload the motion, show the metrics."""
+        if wait_s and self.jobs.busy:
+            self.jobs.job.wait(wait_s)  # type: ignore[union-attr]
+        job = self.jobs.poll()
+        if job is None:
+            return
+        if not job.ok:
+            self.job_report = f"{job.name} failed: {job.error} (the motion is unchanged)"
+            self.state.status = self.job_report
+            return
+        outcome: MotionOutcome = job.result
+        try:
+            wrote = apply_outcome(self.doc.edit_stage, self.doc.kin, outcome)
+        except ModanError as exc:
+            self.job_report = f"{job.name}: could not write the result: {exc}"
+            self.state.status = self.job_report
+            return
+        self.outcome = outcome
+        if wrote:
+            self.doc.dirty = True
+            self.doc.reload_motion()
+            self.live_q = None
+            self._refresh()
+        self.job_report = f"{outcome.message} ({job.elapsed_s:.1f} s)" + ("" if wrote else "; not written")
+        self.state.status = f"{job.name}: {self.job_report}"
 
     def save(self) -> None:
         """Save the edit layer atomically."""
@@ -230,9 +352,14 @@ class App:
         """Feed this frame's scripted events to ImGui's io (called before each new frame).
 
         Events (JSON objects, ``at`` = frame number): ``{"mouse_to_link": NAME}``,
+        ``{"mouse_to_widget": ATTR}`` (an attribute editor field drawn last frame; ``revert:ATTR``: its
+        Revert button), ``{"text": "4.5"}`` (typed characters),
         ``{"mouse_to": [x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"press": BUTTON}``,
         ``{"release": BUTTON}``, ``{"key": "p"}`` (pressed this frame, released the
-        next) and ``{"action": "play" | "record" | "undo" | "redo" | "save"}``.
+        next) and ``{"action": "play" | "record" | "undo" | "redo" | "save" | "add_key" | "delete_key" |
+        "interpolate" | "optimize" | "wait"}``, ``{"action": "time", "time": T}``, ``{"action": "select",
+        "link": NAME}``, ``{"action": "set_attribute" | "revert_attribute", "link": NAME, "attr": ATTR,
+        "value": V}``.
         """
         io = imgui.get_io()
         while self.script and int(self.script[0].get("at", 0)) <= self.state.frame:
@@ -241,6 +368,9 @@ class App:
                 self._mouse = self.link_pixel(event["mouse_to_link"])
             if "mouse_to" in event:
                 self._mouse = (float(event["mouse_to"][0]), float(event["mouse_to"][1]))
+            if "mouse_to_widget" in event:
+                x0, y0, x1, y1 = self.widget_rects[str(event["mouse_to_widget"])]
+                self._mouse = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
             if "mouse_by" in event:
                 self._mouse = (self._mouse[0] + float(event["mouse_by"][0]),
                                self._mouse[1] + float(event["mouse_by"][1]))
@@ -249,6 +379,8 @@ class App:
                 io.add_mouse_button_event(int(event["press"]), True)
             if "release" in event:
                 io.add_mouse_button_event(int(event["release"]), False)
+            if "text" in event:
+                io.add_input_characters_utf8(str(event["text"]))
             if "key" in event:
                 key = getattr(imgui.Key, str(event["key"]).lower())
                 io.add_key_event(key, True)
@@ -260,8 +392,20 @@ class App:
                 self.toggle_play()
             elif action == "record":
                 self.state.recording = not self.state.recording
-            elif action in ("undo", "redo", "save"):
+            elif action in ("undo", "redo", "save", "add_key", "delete_key"):
                 getattr(self, action)()
+            elif action in ("interpolate", "optimize"):
+                getattr(self, f"run_{action}")()
+            elif action == "wait":  # block until the running job is done and take its result
+                self.poll_jobs(wait_s=float(event.get("timeout_s", 300.0)))
+            elif action == "time":
+                self.state.time, self.state.playing = float(event["time"]), False
+            elif action == "select":
+                self.state.selection = str(event["link"])
+            elif action == "set_attribute":
+                self.set_attribute(str(event["link"]), str(event["attr"]), event["value"])
+            elif action == "revert_attribute":
+                self.revert_attribute(str(event["link"]), str(event["attr"]))
 
     # ------------------------------------------------------------------ callbacks
 
@@ -278,6 +422,8 @@ class App:
         dt = FIXED_DT_S if self.frames is not None else imgui.get_io().delta_time
         if s.playing:
             s.time, s.playing = advance_time(s.time, dt, s.fps, s.start, s.end, s.loop)
+        last = self.frames is not None and s.frame + 1 >= self.frames
+        self.poll_jobs(wait_s=300.0 if last else 0.0)  # test mode: the last frame waits for a running job
         panels.handle_keys(self)
         self._autosave_tick()
         avail = imgui.get_content_region_avail()
@@ -295,6 +441,10 @@ class App:
             panels.pins_panel(self)
         if imgui.collapsing_header("Attributes", imgui.TreeNodeFlags_.default_open):
             panels.attribute_panel(self)
+        if imgui.collapsing_header("Motion", imgui.TreeNodeFlags_.default_open):
+            panels.motion_panel(self)
+        if imgui.collapsing_header("Plots", imgui.TreeNodeFlags_.default_open):
+            plots.plot_panel(self)
         imgui.end_child()
         panels.timeline_panel(self)
         panels.status_line(self)
@@ -363,7 +513,7 @@ class App:
         rp.callbacks.before_exit = self.before_exit
         if self.script:
             rp.callbacks.pre_new_frame = self._pre_new_frame
-        immapp.run(rp)
+        immapp.run(rp, immapp.AddOnsParams(with_implot=True))
 
 
 def run(stage: str | os.PathLike[str], *, layer: str | os.PathLike[str] | None = None, frames: int | None = None,

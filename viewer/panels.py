@@ -12,8 +12,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from imgui_bundle import imgui
 
+from modan_usd.errors import ModanError
+from modan_usd_viewer.attributes import KIND_COLORS, AttributeRow, editor_rows
 from modan_usd_viewer.camera import project
-from modan_usd_viewer.state import link_attribute_rows, point_on_view_plane, step_frame
+from modan_usd_viewer.state import point_on_view_plane, step_frame
 
 if TYPE_CHECKING:
     from modan_usd_viewer.app import App
@@ -21,6 +23,7 @@ if TYPE_CHECKING:
 HOVER_COLOR = (1.0, 0.85, 0.2, 1.0)
 SELECT_COLOR = (0.3, 0.9, 1.0, 1.0)
 PIN_COLOR = (1.0, 0.3, 0.3, 1.0)
+KEY_COLOR = (1.0, 0.85, 0.2, 1.0)
 CLICK_RADIUS_PX = 8
 """A click takes the nearest link this close (hover needs 3 px)."""
 
@@ -140,12 +143,98 @@ def timeline_panel(app: App) -> None:
     if changed:
         state.time, state.playing = float(t), False
     recorded = app.doc.recording.recorded_times()
+    draw = imgui.get_window_draw_list()
+    lo, hi = imgui.get_item_rect_min(), imgui.get_item_rect_max()
     if recorded.size and state.end > state.start:
-        draw = imgui.get_window_draw_list()
-        lo, hi = imgui.get_item_rect_min(), imgui.get_item_rect_max()
         for t in recorded:  # a red tick per recorded frame under the slider
             x = lo.x + (hi.x - lo.x) * (t - state.start) / (state.end - state.start)
             draw.add_line(imgui.ImVec2(x, hi.y), imgui.ImVec2(x, hi.y + 4), _u32(PIN_COLOR), 2.0)
+    if app.keys.size and state.end > state.start:
+        for t in app.keys:  # a yellow diamond per key on the slider's top edge
+            x = lo.x + (hi.x - lo.x) * (float(t) - state.start) / (state.end - state.start)
+            c = imgui.ImVec2(x, lo.y + 1)
+            draw.add_quad_filled(imgui.ImVec2(c.x, c.y - 4), imgui.ImVec2(c.x + 4, c.y), imgui.ImVec2(c.x, c.y + 4),
+                                 imgui.ImVec2(c.x - 4, c.y), _u32(KEY_COLOR))
+    _key_row(app)
+
+
+def _key_row(app: App) -> None:
+    """Keys (add / delete at the current frame, previous / next key) and the solver buttons with progress."""
+    state, busy = app.state, app.jobs.busy
+    frame = app.doc.recording.snap(state.time)
+    on_key = bool(app.keys.size and np.isclose(app.keys, frame, atol=1e-6).any())
+    imgui.begin_disabled(busy or app.doc.kin is None)
+    if imgui.button("+ Key"):
+        app.add_key()
+    imgui.same_line()
+    imgui.begin_disabled(not on_key)
+    if imgui.button("- Key"):
+        app.delete_key()
+    imgui.end_disabled()
+    imgui.same_line()
+    if imgui.button("<K"):
+        earlier = app.keys[app.keys < frame - 1e-6]
+        if earlier.size:
+            state.time, state.playing = float(earlier[-1]), False
+    imgui.same_line()
+    if imgui.button("K>"):
+        later = app.keys[app.keys > frame + 1e-6]
+        if later.size:
+            state.time, state.playing = float(later[0]), False
+    imgui.same_line()
+    imgui.text(f"{app.keys.size} keys" + (" (on a key)" if on_key else ""))
+    imgui.same_line()
+    if imgui.button("Interpolate"):
+        app.run_interpolate()
+    imgui.same_line()
+    if imgui.button("Optimize"):
+        app.run_optimize()
+    imgui.same_line()
+    imgui.set_next_item_width(80)
+    _, app.optimize_iterations = imgui.input_int("iter", app.optimize_iterations, 0, 0)
+    app.optimize_iterations = max(1, app.optimize_iterations)
+    imgui.end_disabled()
+    imgui.same_line()
+    job = app.jobs.job
+    if busy and job is not None:
+        imgui.progress_bar(job.progress, imgui.ImVec2(-1, 0), f"{job.name}: {job.message or 'running'}")
+    else:
+        imgui.text_disabled(app.job_report or "")
+
+
+def motion_panel(app: App) -> None:
+    """The last solver run: what it said and the metrics before and after."""
+    job = app.jobs.job
+    if app.jobs.busy and job is not None:
+        imgui.progress_bar(job.progress, imgui.ImVec2(-1, 0), f"{job.name} {job.progress * 100:.0f}%")
+        if imgui.small_button("Cancel"):
+            job.cancel()
+    if app.job_report:
+        imgui.text_wrapped(app.job_report)
+    outcome = app.outcome
+    if outcome is None or not outcome.metrics_after:
+        if not app.job_report:
+            imgui.text_disabled("Interpolate / Optimize (timeline) show metrics here")
+        return
+    before = outcome.metrics_before
+    columns = 3 if before else 2
+    if imgui.begin_table("metrics", columns, imgui.TableFlags_.borders_inner_v):
+        for key, after in outcome.metrics_after.items():
+            imgui.table_next_row()
+            imgui.table_next_column()
+            imgui.text(key)
+            if before:
+                imgui.table_next_column()
+                imgui.text(_metric(before.get(key)))
+            imgui.table_next_column()
+            imgui.text(_metric(after))
+        imgui.end_table()
+
+
+def _metric(value: object) -> str:
+    if value is None:
+        return "-"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 def recording_panel(app: App) -> None:
@@ -181,7 +270,11 @@ def pins_panel(app: App) -> None:
 
 
 def attribute_panel(app: App) -> None:
-    """The selected link's MODAN attributes with units (read-only; values of the composed stage)."""
+    """The selected link's MODAN attributes, editable with units; each value's source; Revert per value.
+
+    An edit is written (through ``Document.set_attribute``) when its field is
+    left or Enter is pressed; a bad value is refused and said in the status line.
+    """
     name = app.state.selection
     if app.doc.kin is None:
         imgui.text_wrapped(app.doc.problem)
@@ -189,16 +282,57 @@ def attribute_panel(app: App) -> None:
     if name is None:
         imgui.text_disabled("click a link to select it")
         return
-    imgui.text(name)
-    if imgui.begin_table("attrs", 2, imgui.TableFlags_.borders_inner_v):
-        for label, value in link_attribute_rows(app.doc.link(name)):
-            imgui.table_next_row()
-            imgui.table_next_column()
-            imgui.text(label)
-            imgui.table_next_column()
-            imgui.text(value)
+    link = app.doc.link(name)
+    imgui.text(f"{name}: {link.joint_type} ({link.dof} DOF)" + (f", role {link.role}" if link.role else ""))
+    try:
+        rows = editor_rows(app.doc.attribute_sources(name))
+    except ModanError as exc:
+        imgui.text_wrapped(str(exc))
+        return
+    flags = imgui.TableFlags_.borders_inner_v | imgui.TableFlags_.sizing_fixed_fit
+    if imgui.begin_table("attrs", 3, flags):
+        imgui.table_setup_column("label", imgui.TableColumnFlags_.width_fixed, 104)
+        imgui.table_setup_column("value", imgui.TableColumnFlags_.width_stretch)
+        imgui.table_setup_column("source", imgui.TableColumnFlags_.width_fixed, 78)
+        for row in rows:
+            _attribute_row(app, name, row)
         imgui.end_table()
-    imgui.text_disabled("read-only: composed values")
+    imgui.text_disabled("edits go into the layer; Save writes it")
+
+
+def _attribute_row(app: App, link: str, row: AttributeRow) -> None:
+    key = (link, row.attr)
+    imgui.table_next_row()
+    imgui.table_next_column()
+    imgui.text(row.label + (f" ({row.unit})" if row.unit else ""))
+    imgui.table_next_column()
+    imgui.set_next_item_width(-1)
+    pending = app.attr_pending.get(key)
+    select_all = imgui.InputTextFlags_.auto_select_all
+    if row.is_vector:
+        value = list(pending if pending is not None else row.value)
+        changed, value = imgui.input_float3(f"##{row.attr}", value, "%.3f", select_all)
+    else:
+        value = float(pending if pending is not None else (row.value if row.value is not None else 0.0))
+        changed, value = imgui.input_float(f"##{row.attr}", value, 0.0, 0.0, "%.4g", select_all)
+    lo, hi = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+    app.widget_rects[row.attr] = (lo.x, lo.y, hi.x, hi.y)  # where scripted input finds the field
+    if changed:
+        app.attr_pending[key] = value
+    if imgui.is_item_deactivated_after_edit() and key in app.attr_pending:
+        app.set_attribute(link, row.attr, app.attr_pending.pop(key))
+    imgui.table_next_column()
+    imgui.text_colored(imgui.ImVec4(*KIND_COLORS.get(row.kind, KIND_COLORS["fallback"])), row.kind[:9])
+    if imgui.is_item_hovered():
+        imgui.set_tooltip(f"{row.source_text}\n{row.layer}" if row.layer else row.source_text)
+    if row.can_revert:
+        imgui.same_line()
+        if imgui.small_button(f"R##{row.attr}"):
+            app.revert_attribute(link, row.attr)
+        lo, hi = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+        app.widget_rects[f"revert:{row.attr}"] = (lo.x, lo.y, hi.x, hi.y)
+        if imgui.is_item_hovered():
+            imgui.set_tooltip("Revert: clear the override, show the weaker value")
 
 
 def status_line(app: App) -> None:
@@ -210,7 +344,7 @@ def status_line(app: App) -> None:
 
 
 def handle_keys(app: App) -> None:
-    """Space play/pause, arrows step, P pin, R record, F frame, Ctrl+Z/Y undo/redo, Ctrl+S save."""
+    """Space play/pause, arrows step, P pin, R record, F frame, K / Shift+K key, Ctrl+Z/Y undo/redo, Ctrl+S save."""
     io = imgui.get_io()
     if io.want_text_input:
         return
@@ -225,6 +359,8 @@ def handle_keys(app: App) -> None:
         s.toggle_pin(s.hover or s.selection)
     if imgui.is_key_pressed(imgui.Key.f, False) and not io.key_ctrl:
         app.frame_all()
+    if imgui.is_key_pressed(imgui.Key.k, False) and not io.key_ctrl:
+        app.delete_key() if io.key_shift else app.add_key()
     if io.key_ctrl:
         if imgui.is_key_pressed(imgui.Key.z, False):
             app.redo() if io.key_shift else app.undo()

@@ -273,6 +273,9 @@ class Document:
             self.problem = self.problem or f"no editable character: {exc}"
         self.recording = RecordingSession(self.frames, self.base_Q)
         self.dirty = False
+        self.attribute_version = 0
+        self._sources_key: tuple[str, int] | None = None
+        self._sources: dict[str, dict[str, Any]] = {}
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -311,6 +314,100 @@ class Document:
         Q = np.stack([self.recording.q_at(t) for t in times])
         write_poses(self.edit_stage, self.kin, times, Q)
         self.dirty = True
+
+    # ------------------------------------------------------------------ link attributes
+
+    def attribute_sources(self, link: str) -> dict[str, dict[str, Any]]:
+        """Each editable attribute of a link: composed value, source layer and kind (cached per edit)."""
+        from modan_usd.usd.attribute_edit import attribute_sources
+
+        key = (link, self.attribute_version)
+        if self._sources_key != key:
+            sources = attribute_sources(self.edit_stage, link)
+            for info in sources.values():  # a new layer lives in memory under a temporary name until saved
+                if info["kind"] == "override":
+                    info["layer"] = str(self.layer_path)
+            self._sources, self._sources_key = sources, key
+        return self._sources
+
+    def set_attribute(self, link: str, attr: str, value: Any) -> None:
+        """Author a link attribute into the edit layer (validated) and re-read the character.
+
+        Raises:
+            InputError: A bad value (nothing is written).
+        """
+        from modan_usd.usd.attribute_edit import set_link_attribute
+
+        set_link_attribute(self.edit_stage, link, attr, value)
+        self._attributes_changed()
+
+    def revert_attribute(self, link: str, attr: str) -> bool:
+        """Clear the edit layer's opinion of a link attribute (the preset's or character's shows again)."""
+        from modan_usd.usd.attribute_edit import revert_link_attribute
+
+        cleared = revert_link_attribute(self.edit_stage, link, attr)
+        if cleared:
+            self._attributes_changed()
+        return cleared
+
+    def _attributes_changed(self) -> None:
+        """Re-read the character and its model so posing and the solvers use the new values."""
+        from modan_usd.character.pinocchio_model import build_model
+        from modan_usd.usd.character_reader import read_character
+
+        self.character = read_character(self.edit_stage)
+        self.kin = build_model(self.character)
+        self.attribute_version += 1
+        self.dirty = True
+
+    # ------------------------------------------------------------------ keys and motion
+
+    def key_times(self) -> np.ndarray:
+        """The motion's key times (``modan:keyTimes``; empty when none)."""
+        from modan_usd.usd.annotations_io import read_key_times
+        from modan_usd.usd.motion_io import animation_of
+
+        if self.character is None:
+            return np.zeros(0)
+        return read_key_times(animation_of(self.edit_stage))
+
+    def add_key(self, time: float) -> float:
+        """Write the shown pose at the frame nearest ``time`` as a key (``write_poses(key=True)``).
+
+        Returns:
+            The key's time code.
+        """
+        from modan_usd.usd.pose_io import write_poses
+
+        t = self.recording.snap(time)
+        write_poses(self.edit_stage, self.kin, np.array([t]), self.current_q(t)[None], key=True)
+        self.dirty = True
+        return t
+
+    def delete_key(self, time: float) -> float | None:
+        """Unmark the key at the frame nearest ``time`` (its pose stays as a plain sample).
+
+        Returns:
+            The removed key's time code, or None when that frame is no key.
+        """
+        from modan_usd.usd.annotations_io import write_key_times
+        from modan_usd.usd.motion_io import animation_of
+
+        t = self.recording.snap(time)
+        keys = self.key_times()
+        hit = np.isclose(keys, t, atol=1e-6)
+        if not hit.any():
+            return None
+        write_key_times(animation_of(self.edit_stage), keys[~hit])
+        self.dirty = True
+        return t
+
+    def reload_motion(self) -> None:
+        """Read the base motion again from the edit stage (after a solver wrote it); recorded spans restart."""
+        from modan_usd.usd.motion_io import read_motion
+
+        _, self.base_Q = read_motion(self.edit_stage, self.kin, self.frames)
+        self.recording = RecordingSession(self.frames, self.base_Q)
 
     def reread_render_data(self) -> Any:
         """The edit stage's render data again (after writing poses)."""

@@ -25,10 +25,10 @@ COMMAND_MODULES: tuple[str, ...] = (
     "modan_usd.cli.cmd_rig",
     "modan_usd.cli.cmd_preset",
     "modan_usd.cli.cmd_collide",
-    "modan_usd.cli.cmd_view",
     "modan_usd.cli.cmd_bvh",
     "modan_usd.cli.cmd_retarget",
     "modan_usd.cli.cmd_impulse",
+    "modan_usd.cli.cmd_view",
 )
 
 

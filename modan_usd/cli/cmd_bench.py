@@ -19,6 +19,7 @@ BENCHMARKS: dict[str, str] = {
     "collision": "bench_collision.py",
     "render": "bench_render.py",
     "reuse": "bench_reuse.py",
+    "viewer": "bench_viewer.py",
 }
 BENCH_DIR = Path(__file__).resolve().parents[2] / "tests" / "benchmarks"
 

@@ -34,12 +34,10 @@ FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
 KNOWN = {
-    ("backflip", "keep", "residual"): "backflip, keys kept: root residual force RMS -81%, torque RMS -31% (needs -90%)",
-    ("backflip", "replace", "residual"): "backflip, keys replaced: force RMS -88%, torque RMS -45%",
-    ("backflip", "keep", "torque"): "backflip: 44 (frame, joint) torques over their limits",
+    ("backflip", "keep", "residual"): "backflip, keys kept: root residual force RMS -81%, torque RMS -30% (needs -90%)",
+    ("backflip", "replace", "residual"): "backflip, keys replaced: force RMS -88%, torque RMS -44%",
+    ("backflip", "keep", "torque"): "backflip: 38 (frame, joint) torques over their limits",
     ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 13.5 m/s^2",
-    ("walk", "keep", "torque"): "walk: 6 toe torques over the 28 N m limit by up to 2.3% at push-off",
-    ("stand_up", "keep", "torque"): "stand-up: 2 toe torques over the limit by up to 5.4% at the seat-off key",
 }
 
 
@@ -86,6 +84,31 @@ def test_no_joint_leaves_its_range(name):
 def test_no_torque_above_its_limit(request, name):
     _xfail_if_known(request, name, "keep", "torque")
     assert case(name)[-1].torque_violations == 0
+
+
+@pytest.mark.parametrize("name", ["walk", "stand_up"])
+def test_limit_rows_move_their_aims_until_no_joint_is_over(name):
+    """The single weighted limit solve leaves the push-off toes a little over 28 N m (the compromise with
+    the root rows); moving the aims puts them on the limit and the root residual grows only a little."""
+    from dataclasses import replace
+
+    from modan_usd.solvers.motion.evaluation import Evaluator
+    from modan_usd.solvers.motion.friction import DistributionSettings
+    from modan_usd.solvers.motion.layout import joint_layout
+
+    kin, motion, schedule, before, result, after = case(name)
+    layout = joint_layout(kin)
+    act, limit = layout.actuated_v, layout.torque_limit_nm[layout.actuated_v]
+    out = {}
+    for updates in (0, DistributionSettings().limit_updates):
+        settings = replace(DistributionSettings(), limit_updates=updates)
+        ev = Evaluator(kin, layout, schedule, settings).evaluate(result.motion.Q, motion.fps, inertia=False)
+        out[updates] = ev
+    weighted, exact = out[0], out[DistributionSettings().limit_updates]
+    assert (np.abs(weighted.tau_wanted[:, act]) > limit * 1.001).any()
+    assert (np.abs(exact.tau_wanted[:, act]) <= limit * (1 + 1e-4)).all()
+    rms = [np.sqrt(np.mean(np.sum(e.root_residual[:, :3] ** 2, axis=1))) for e in (weighted, exact)]
+    assert rms[1] <= 1.2 * rms[0] + 0.1
 
 
 @pytest.mark.parametrize("name", MOTIONS)

@@ -18,8 +18,9 @@ over the six root rows ``r`` (``B = J_c^T E``, one column per pyramid edge;
 ``W = diag(1, 1, 1, 1/l, 1/l, 1/l)``: force in N, torque in N m over a length
 ``l``); ``lambda`` makes the solution unique and spreads the load over the
 active points. Where a joint would then need more than its limit, the frame is
-solved once more with a row pulling that joint's torque to its limit (see
-:func:`distribute`). The remainder ``g - J_c^T f`` on the root rows is the
+solved once more with a row pulling that joint's torque to its limit, and
+again with the row's aim moved inward until no joint is over (see
+:func:`distribute` and :func:`_limit_rows`). The remainder ``g - J_c^T f`` on the root rows is the
 **root residual** ("ghost") wrench; on the joint rows it is the joint torque
 ``tau``, then clipped to the limits.
 """
@@ -69,12 +70,17 @@ class DistributionSettings:
         regularization: ``lambda``: Tikhonov weight on the edge coefficients.
         edges: Pyramid edges per point.
         limit_weight: Weight, per N m, of the rows that pull a joint over its limit back to it.
+        limit_updates: Corrections of those rows' aims (an augmented-Lagrangian multiplier update) while
+            a joint is still over its limit after the weighted solve.
+        limit_tolerance: Relative excess above which a joint counts as still over.
     """
 
     length_scale_m: float = 1.0
     regularization: float = 1e-2
     edges: int = 4
     limit_weight: float = 1.0
+    limit_updates: int = 12
+    limit_tolerance: float = 1e-5
 
 
 def edge_columns(J: np.ndarray, edge_dirs: np.ndarray) -> np.ndarray:
@@ -137,6 +143,70 @@ def root_weights(settings: DistributionSettings) -> np.ndarray:
     return np.array([1.0, 1.0, 1.0] + [1.0 / settings.length_scale_m] * 3)
 
 
+def _limit_rows(g: np.ndarray, Jc: np.ndarray, edge_dirs: np.ndarray, Br: np.ndarray, br: np.ndarray,
+                allowed: np.ndarray, free: np.ndarray, tau: np.ndarray, over: np.ndarray, limit: np.ndarray,
+                settings: DistributionSettings) -> tuple[np.ndarray, np.ndarray, int]:
+    """Re-solve frames whose joints exceed their limits with rows pulling those torques to an aim.
+
+    The first solve aims at the limit itself (``limit_weight (tau_j - s_j a_j)``, ``a_j = tau_max_j``);
+    the weighted least squares then stops a little over it, by a compromise with the root rows. Each
+    of the ``limit_updates`` further solves moves every aim whose joint is still over (or more than
+    0.1% inside after an earlier move) by a safeguarded secant step on ``|tau_j|(a_j) = tau_max_j``
+    within the bracket ``0 <= a_j <= tau_max_j`` known so far (bisection when the secant leaves it):
+    an augmented-Lagrangian multiplier update that ends with the torque on its limit and the root
+    residual taking the rest. Joints that go over on the way are added with the limit as aim. A frame
+    keeps its last solve with no joint over.
+
+    Returns:
+        ``(c, free, fallbacks)`` for these frames.
+    """
+    n, P, E = edge_dirs.shape[0], edge_dirs.shape[1], edge_dirs.shape[2]
+    cols = edge_columns(Jc, edge_dirs)
+    finite = np.where(np.isfinite(limit), limit, 0.0)
+    tol = settings.limit_tolerance * finite
+    sign = np.sign(tau)
+    aim = np.broadcast_to(finite, tau.shape).copy()
+    lo, hi = np.zeros_like(aim), aim.copy()           # aims known to give |tau| under / over the limit
+    prev_aim, prev_excess = aim.copy(), np.full_like(aim, np.nan)   # first step: aim - excess (gain 1)
+    fallbacks = 0
+    best_c, best_free, found = None, None, np.zeros(n, dtype=bool)
+    for step in range(settings.limit_updates + 1):
+        k = settings.limit_weight * over
+        target = (g - sign * np.where(over, aim, 0.0)) * k
+        order, _ = packed_order(over)
+        c, free, more = nnls_rows(np.concatenate([Br, take(cols * k[..., None], order)], axis=1),
+                                  np.concatenate([br, take(target, order)], axis=1), settings.regularization,
+                                  allowed, free)
+        fallbacks += more
+        forces = (c.reshape(n, P, 1, E) @ edge_dirs)[:, :, 0]
+        tau_now = g - _generalized(Jc, forces)
+        excess = np.abs(tau_now) - limit
+        still = excess > tol
+        ok = ~still.any(axis=1)
+        if best_c is None:
+            best_c, best_free = c.copy(), free.copy()
+        best_c[ok], best_free[ok], found = c[ok], free[ok], found | ok
+        loose = over & (aim < finite) & (excess < -1e2 * tol)
+        if step == settings.limit_updates or not (still.any() or loose.any()):
+            break
+        up = over & (excess > 0.0)
+        hi = np.where(up, np.minimum(hi, aim), hi)
+        down = over & (excess <= 0.0)
+        lo = np.where(down, np.maximum(lo, aim), lo)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            secant = aim - excess * np.where(np.isfinite(prev_excess), (aim - prev_aim) / (excess - prev_excess), 1.0)
+        prev_aim, prev_excess = aim.copy(), excess
+        inside = np.isfinite(secant) & (secant > lo) & (secant < hi)
+        guess = np.where(inside, secant, 0.5 * (lo + hi))
+        move = (still | loose) & over
+        new = still & ~over
+        aim = np.where(move, guess, aim)
+        sign = np.where(new, np.sign(tau_now), sign)
+        aim, hi = np.where(new, finite, aim), np.where(new, finite, hi)
+        over = over | still
+    return np.where(found[:, None], best_c, c), np.where(found[:, None], best_free, free), fallbacks
+
+
 def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.ndarray, root_v: int,
                settings: DistributionSettings, torque_limit_nm: np.ndarray | None = None,
                free0: np.ndarray | None = None) -> Distribution:
@@ -147,6 +217,9 @@ def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.
     tau_max_j)`` added for each such joint (``s_j`` its sign): among the
     distributions that explain the root equally well, one that the joints can
     carry is preferred (a foot's load moves from the weak toe to the ball).
+    With ``settings.limit_updates`` > 0 the aims of those rows are then moved
+    until no joint is over its limit (:func:`_limit_rows`); what the joints
+    cannot carry is left to the root residual.
 
     Args:
         g: (F, nv) inverse-dynamics generalized forces.
@@ -185,15 +258,9 @@ def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.
             over = np.abs(tau) > limit
             redo = np.flatnonzero(over.any(axis=1))
             if redo.size:
-                k = settings.limit_weight * over[redo]
-                Bo = edge_columns(Jc[has[redo]], edge_dirs[has[redo]]) * k[..., None]
-                target = (g[has][redo] - np.sign(tau[redo]) * np.where(over[redo], limit, 0.0)) * k
-                order, _ = packed_order(over[redo])
-                Bo, target = take(Bo, order), take(target, order)
-                c2, f2, more = nnls_rows(np.concatenate([Br[redo], Bo], axis=1),
-                                         np.concatenate([br[redo], target], axis=1), settings.regularization,
-                                         allowed[has][redo], free_has[redo])
-                c_has[redo], free_has[redo] = c2, f2
+                c_has[redo], free_has[redo], more = _limit_rows(
+                    g[has[redo]], Jc[has[redo]], edge_dirs[has[redo]], Br[redo], br[redo], allowed[has][redo],
+                    free_has[redo], tau[redo], over[redo], limit, settings)
                 fallbacks += more
         c[has], free[has] = c_has, free_has
     forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -103,7 +103,10 @@ class Relaxation:
         self.integrator = HeldIntegrator(self.held, smallest=options.joint_proximity)
         self.joint_weights = np.where(self.held, options.held_weight, 1.0)
         self.in_contact = contacts.active.any(axis=1)
-        self.evaluator = Evaluator(kin, layout, contacts, options.distribution)
+        # passes use the single weighted limit solve (smooth in the motion, fast); the final evaluation
+        # (and compute_metrics) also moves the limit rows' aims until no joint is over (friction._limit_rows)
+        self.evaluator = Evaluator(kin, layout, contacts, replace(options.distribution, limit_updates=0))
+        self.final_evaluator = Evaluator(kin, layout, contacts, options.distribution)
         self.on_ground = ground_points(contacts.points)
         self.targets = planted_targets(contacts, contact_positions(kin, Q, contacts.points), motion.key_mask,
                                        self.up, surface_heights(kin, contacts.points))
@@ -255,5 +258,6 @@ class Relaxation:
     def finish(self) -> Evaluation:
         """Polish the current motion and evaluate it."""
         self.Q = self.polish(self.Q)
-        self.ev = self.evaluator.evaluate(self.Q, self.fps)
+        self.final_evaluator._free = self.evaluator._free
+        self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
         return self.ev

@@ -73,6 +73,7 @@ class LevelRows:
         scale = [support_mask(model, t.joint_id) * winv_sqrt * t.scale_position for t in pos for _ in range(3)]
         scale += [support_mask(model, t.joint_id) * winv_sqrt * t.scale_orientation for t in rot for _ in range(3)]
         self._scale = np.array(scale).reshape(nf, model.nv)
+        self._joint_jacobians: tuple = (None, None, None)
 
     def update(self, model: pin.Model, data: pin.Data, q: np.ndarray) -> float:
         """Write every task's error rows (after ``pin.computeJointJacobians``); return half their squared norm."""
@@ -112,10 +113,13 @@ class LevelRows:
             return None
         nf = self._nf
         if nf:
-            A_f = data.J.take(self._src, axis=0)
+            J_joints = self._joint_jacobians
+            if J_joints[0] is not data:  # data.J is a view of the workspace: kept per workspace
+                J_joints = self._joint_jacobians = (data, data.J, data.J[3:])
+            A_f = J_joints[1].take(self._src, axis=0)
             if self._n_pos:
                 P = np.array([t.p_world_m for t in self._pos_tasks])
-                A_f[:self._n_pos] -= P.dot(_SKEW).reshape(-1, 3).dot(data.J[3:])
+                A_f[:self._n_pos] -= P.dot(_SKEW).reshape(-1, 3).dot(J_joints[2])
             A_f *= self._scale
             if not self._others:
                 return A_f, self._e[:nf]

@@ -70,6 +70,9 @@ class JointLimits:
         self.first_list = [first for first, _ in self._kind]
         self.size_list = [size for _, size in self._kind]
         self._q_index = np.array(q_index, dtype=int)
+        first_v = v_index[0] if v_index else 0
+        contiguous = v_index == list(range(first_v, first_v + len(v_index)))
+        self._v_slice = slice(first_v, first_v + len(v_index)) if v_index and contiguous else None
         for a in (self.low, self.high, self.v_index):
             a.setflags(write=False)
 
@@ -80,6 +83,8 @@ class JointLimits:
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """Limit coordinates ``c(q)``, rad: (n_c,)."""
+        if self._v_slice is not None:  # the usual layout: one contiguous block (a view, no gather)
+            return pin.difference(self.model, self.q_rest, q)[self._v_slice]
         return pin.difference(self.model, self.q_rest, q)[self.v_index]
 
     def violations(self, c: np.ndarray, tolerance: float = 0.0) -> np.ndarray:

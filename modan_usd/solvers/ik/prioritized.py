@@ -79,7 +79,8 @@ class PrioritizedStep:
         self._max_rounds = 2 * (limits.size if limits is not None else 0) + 2
         self._chord: tuple | None = None
         self._winv_list = winv_sqrt.tolist()
-        self._keep = np.ones(self.nv)
+        self._fix_layout: tuple | None = None
+        self.last_trial: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         if limits is not None:
             self._low_tol = limits.low + 1e-9
             self._high_tol = limits.high - 1e-9
@@ -88,7 +89,9 @@ class PrioritizedStep:
 
     # -- helpers -----------------------------------------------------------------------------------------------
     def _trial(self, q: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        q_new = pin.integrate(self.model, q, self.winv * y)
+        dq = self.winv * y
+        self.last_trial = (y, dq)  # the joint step of the last trial, reused by the caller for the step size
+        q_new = pin.integrate(self.model, q, dq)
         return q_new, (self.limits.coordinates(q_new) if self.limits is not None else None)
 
     def _new_violations(self, c_trial: np.ndarray, taken: dict, mine: dict) -> list[int]:
@@ -96,7 +99,7 @@ class PrioritizedStep:
         out = (c_trial < self._lo) | (c_trial > self._hi)
         if not out.any():
             return []
-        return [i for i in np.flatnonzero(out).tolist() if i not in taken and i not in mine]
+        return [i for i in out.nonzero()[0].tolist() if i not in taken and i not in mine]
 
     def _bound(self, i: int, c_trial: np.ndarray) -> float:
         high = self.limits.high_list[i]  # type: ignore[union-attr]
@@ -194,8 +197,11 @@ class PrioritizedStep:
         """
         limits = self.limits
         at_low = c <= self._low_tol
-        at = np.flatnonzero(at_low | (c >= self._high_tol))
-        return {i: (limits.low_list[i] if at_low[i] else limits.high_list[i]) for i in at.tolist()}  # type: ignore
+        at = (at_low | (c >= self._high_tol)).nonzero()[0].tolist()
+        if not at:
+            return {}
+        low_list, high_list, low_flags = limits.low_list, limits.high_list, at_low.tolist()  # type: ignore[union-attr]
+        return {i: (low_list[i] if low_flags[i] else high_list[i]) for i in at}
 
     def _fix_columns(self, A: np.ndarray, e: np.ndarray, c: np.ndarray, mine: dict[int, float]) -> tuple:
         """Fix the clamped coordinates' columns at their bounds.
@@ -207,42 +213,50 @@ class PrioritizedStep:
             joints expressed in rotation-vector increments ``(columns, Jr)``, and
             +1 / -1 for an upper / lower bound per clamp.
         """
+        key = tuple(mine.items())
+        layout = self._fix_layout
+        if layout is None or layout[0] != key:  # the clamp set changed: its static layout, made once
+            layout = self._fix_layout = (key, *self._clamp_layout(mine))
+        _, cols_array, clamped, bounds, weights, sides, spheres, keep = layout
+        c_list = c.tolist()
+        steps = [(b - c_list[i]) / w if w > 0.0 else 0.0 for i, b, w in zip(clamped, bounds, weights, strict=True)]
+        sph: list[tuple[slice, np.ndarray]] = []
+        A2 = A
+        if spheres:
+            A2 = A.copy()
+            for S, start in spheres:
+                Jr = pin.Jexp3(c[start:start + 3])
+                A2[:, S] = A[:, S].dot(Jr)
+                sph.append((S, Jr))
+        y_fix = np.array(steps)
+        Af = A2.take(cols_array, axis=1)
+        e2 = e - Af.dot(y_fix)
+        return A2 * keep, e2, y_fix, cols_array, Af, sph, sides
+
+    def _clamp_layout(self, mine: dict[int, float]) -> tuple:
+        """The parts of :meth:`_fix_columns` that depend only on the clamp set (indices and bounds)."""
         limits = self.limits
         first_list, size_list, v_list, high = limits.first_list, limits.size_list, limits.v_list, limits.high_list
         winv = self._winv_list
-        keep = self._keep
-        keep.fill(1.0)
-        A2 = None
-        sph: list[tuple[slice, np.ndarray]] = []
         seen: set[int] = set()
+        spheres: list[tuple[slice, int]] = []
         cols: list[int] = []
-        steps: list[float] = []
+        weights: list[float] = []
         sides: list[float] = []
-        c_list = c.tolist()
         for i, bound in mine.items():
             col = v_list[i]
             if size_list[i] == 3:
                 first = first_list[i]
                 if first not in seen:
                     seen.add(first)
-                    start = i - (col - first)
-                    S = slice(first, first + 3)
-                    Jr = pin.Jexp3(c[start:start + 3])
-                    if A2 is None:
-                        A2 = A.copy()
-                    A2[:, S] = A[:, S].dot(Jr)
-                    sph.append((S, Jr))
+                    spheres.append((slice(first, first + 3), i - (col - first)))
             w = winv[col]
             cols.append(col)
-            steps.append((bound - c_list[i]) / w if w > 0.0 else 0.0)
+            weights.append(w)
             sides.append(1.0 if bound >= high[i] else -1.0)
-        if A2 is None:
-            A2 = A
-        y_fix = np.array(steps)
-        Af = A2[:, cols]
-        e2 = e - Af.dot(y_fix)
+        keep = np.ones(self.nv)
         keep[cols] = 0.0
-        return A2 * keep, e2, y_fix, cols, Af, sph, sides
+        return np.array(cols, dtype=np.intp), list(mine), list(mine.values()), weights, sides, spheres, keep
 
     def _levels(self, q: np.ndarray, c: np.ndarray | None, active: list[int],
                 mats: list[tuple[np.ndarray, np.ndarray] | None], mu: float, warm: Clamps) -> StepResult:

@@ -40,6 +40,7 @@ from modan_usd.solvers.ik.options import IkOptions
 from modan_usd.solvers.ik.prioritized import Clamps, PrioritizedStep
 from modan_usd.solvers.ik.problem import Problem, return_data
 from modan_usd.solvers.ik.report import IkReport, IkStatus, IterationRecord
+from modan_usd.solvers.ik.tasks import ComTask
 
 # Iterations of each final polish of a higher level (see IkSolver.run), as a share of max_iterations.
 POLISH_SHARE = 0.5
@@ -91,17 +92,27 @@ class IkSolver:
         self._evaluated: np.ndarray | None = None
         self._costs: list[float] = []
         self._moved: list[object] = []
+        # error rows need only the placements (frame tasks, posture): evaluate() runs forward kinematics and the
+        # joint Jacobians are added when a step needs them (the CoM task's update uses data beyond the placements)
+        self._fk_only = not any(isinstance(t, ComTask) for t in problem.tasks)
+        self._jacobians_at: np.ndarray | None = None
 
     def forget(self) -> None:
         """Drop the warm-start state (clamps of the last step, singular-vector estimates, last evaluation)."""
         self._warm = {}
         self._evaluated = None
+        self._jacobians_at = None
         for dls in self.stepper.dls:
             dls.forget()
 
     def evaluate(self, q: np.ndarray) -> list[float]:
         """Kinematics and every task's error at ``q``; returns half the squared scaled error per level, m^2."""
-        pin.computeJointJacobians(self.model, self.data, q)
+        if self._fk_only:  # the joint Jacobians follow in jacobians(), only where a step is taken
+            pin.forwardKinematics(self.model, self.data, q)
+            self._jacobians_at = None
+        else:
+            pin.computeJointJacobians(self.model, self.data, q)
+            self._jacobians_at = q
         self._evaluated = q
         self._costs = [level.update(self.model, self.data, q) for level in self.levels]
         return self._costs
@@ -133,6 +144,12 @@ class IkSolver:
         Levels from ``n_active`` on are switched off (``None``).
         """
         n = len(self.levels) if n_active is None else n_active
+        if self._jacobians_at is not q:
+            if self._evaluated is q:  # forward kinematics done by evaluate(q): the same placements, bit for bit
+                pin.computeJointJacobians(self.model, self.data)
+            else:
+                pin.computeJointJacobians(self.model, self.data, q)
+            self._jacobians_at = q
         return [level.matrices(self.model, self.data, q) if k < n else None for k, level in enumerate(self.levels)]
 
     def _hard_met(self, n_active: int) -> bool:
@@ -187,6 +204,10 @@ class IkSolver:
         records: list[IterationRecord] = []
         n = len(self.levels)
         costs = self._start_costs(q0)
+        # the workspace now holds the kinematics at q's values: let the loop's first jacobians(q) reuse it
+        if self._jacobians_at is not None and self._jacobians_at is self._evaluated:
+            self._jacobians_at = q
+        self._evaluated = q
         iterations = 0
         status = IkStatus.CONVERGED
         for n_active in range(1, n + 1):
@@ -257,7 +278,9 @@ class IkSolver:
             result = self.stepper.step(q, c, mats, mu, warm)
             iterations += 1
             warm = result.clamps
-            dq = self.winv * result.y
+            y_trial, dq = self.stepper.last_trial
+            if y_trial is not result.y:
+                dq = self.winv * result.y
             step_size = float(np.abs(dq).max())
             if not math.isfinite(step_size):  # cannot happen with the damping; refuse it all the same
                 step_size, mu, warm = 0.0, max(10.0 * mu, MU_START), {}

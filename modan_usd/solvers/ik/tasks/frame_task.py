@@ -65,6 +65,8 @@ class FrameTask:
         self.err_pos_m = 0.0
         self.err_rot_rad = 0.0
         self._arm = np.zeros(3)
+        # (workspace, views of its oMi[joint] translation and rotation), see update_split
+        self._views: tuple = (None, None, None, None)
 
     def set_target(self, p_world_target_m: np.ndarray | None = None, R_world_target: np.ndarray | None = None) -> None:
         """Move the target (a drag step)."""
@@ -98,27 +100,37 @@ class FrameTask:
 
     def update_split(self, data: pin.Data, e_pos: np.ndarray, e_rot: np.ndarray) -> None:
         """:meth:`update` writing the position rows to ``e_pos`` (3) and the orientation rows to ``e_rot`` (3)."""
-        M = data.oMi[self.joint_id]
+        # hot path (every evaluation of every frame task): few NumPy calls, norms on Python floats.
+        # ``translation`` / ``rotation`` of an element of ``data.oMi`` are views of the workspace, kept per workspace
+        views = self._views
+        if views[0] is not data:
+            M = data.oMi[self.joint_id]
+            R = M.rotation
+            views = self._views = (data, M.translation, R, R.T)
+        _, t_world, R_joint, R_joint_T = views
         if self.position:
             if self._at_origin:
-                p = self.p_world_m = M.translation
+                p = self.p_world_m = t_world
             else:
-                self._arm = M.rotation.dot(self._p_joint)
-                p = self.p_world_m = M.translation + self._arm
-            d = self.p_world_target_m - p
+                self._arm = R_joint.dot(self._p_joint)
+                p = self.p_world_m = t_world + self._arm
             if self._s_pos == 1.0:
-                e_pos[:] = d
+                np.subtract(self.p_world_target_m, p, out=e_pos)
+                x, y, z = e_pos.tolist()
             else:
+                d = self.p_world_target_m - p
                 np.multiply(d, self._s_pos, out=e_pos)
-            self.err_pos_m = math.sqrt(d.dot(d))
+                x, y, z = d.tolist()
+            self.err_pos_m = math.sqrt(x * x + y * y + z * z)
         if self.orientation:
-            R = M.rotation if self._frame_is_joint else M.rotation.dot(self._R_joint_frame)
-            w = pin.log3(self.R_world_target.dot(R.T))
+            R_T = R_joint_T if self._frame_is_joint else R_joint.dot(self._R_joint_frame).T
+            w = pin.log3(self.R_world_target.dot(R_T))
             if self._s_rot == 1.0:
                 e_rot[:] = w
             else:
                 np.multiply(w, self._s_rot, out=e_rot)
-            self.err_rot_rad = math.sqrt(w.dot(w))
+            x, y, z = w.tolist()
+            self.err_rot_rad = math.sqrt(x * x + y * y + z * z)
 
     def jacobian(self, model: pin.Model, data: pin.Data, q: np.ndarray, J_out: np.ndarray) -> None:
         """Write the scaled Jacobian rows (after :meth:`update` and ``pin.computeJointJacobians``)."""

@@ -21,10 +21,9 @@ import numpy as np
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.ik import IkOptions, IkReport, Pin, solve_ik
-from modan_usd.solvers.motion.configuration import check_method
 from modan_usd.solvers.motion.contacts import ContactSchedule, contact_positions, surface_heights
-from modan_usd.solvers.motion.geometric import configurations_from_link_poses, interpolate_link_poses, link_poses
-from modan_usd.solvers.motion.keyframes import Keyframes, Motion, frame_grid, validate_configurations
+from modan_usd.solvers.motion.geometric import interpolate_link_frames
+from modan_usd.solvers.motion.keyframes import Keyframes, Motion
 from modan_usd.solvers.motion.projection import planted_targets
 
 
@@ -56,14 +55,7 @@ def interpolate_dynamic(kin: KinematicModel, keys: Keyframes, fps: float, method
     Raises:
         InputError: For an unknown method or link, keys off the frame grid or bad configurations.
     """
-    check_method(method)
-    Qk = validate_configurations(kin, keys.Q, "key")
-    times, key_frames = frame_grid(keys, fps)
-    T = interpolate_link_poses(keys.times_s, link_poses(kin, Qk), times, method)
-    Q = configurations_from_link_poses(kin, T)
-    Q[key_frames] = Qk
-    mask = np.zeros(times.size, dtype=bool)
-    mask[key_frames] = True
+    times, T, Q, mask = interpolate_link_frames(kin, keys, fps, method)
     names = end_links(kin) if links is None else tuple(links)
     index = [kin.character.index(name) for name in names]
     targets = None

@@ -135,6 +135,19 @@ def interpolate_geometric(kin: KinematicModel, keys: Keyframes, fps: float, meth
     Returns:
         The motion; key frames reproduce the keys exactly.
     """
+    times, T, Q, mask = interpolate_link_frames(kin, keys, fps, method)
+    del T
+    return Motion(times, Q, mask, fps)
+
+
+def interpolate_link_frames(kin: KinematicModel, keys: Keyframes, fps: float, method: str = "linear"
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The shared first step of geometric and dynamic interpolation.
+
+    Returns:
+        ``(times_s, T_world_link, Q, key_mask)``: the frame grid, the interpolated link poses
+        (F, n, 4, 4), configurations made from them (keys reproduced exactly) and the key mask.
+    """
     check_method(method)
     Qk = validate_configurations(kin, keys.Q, "key")
     times, key_frames = frame_grid(keys, fps)
@@ -143,4 +156,4 @@ def interpolate_geometric(kin: KinematicModel, keys: Keyframes, fps: float, meth
     Q[key_frames] = Qk
     mask = np.zeros(times.size, dtype=bool)
     mask[key_frames] = True
-    return Motion(times, Q, mask, fps)
+    return times, T, Q, mask

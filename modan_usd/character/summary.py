@@ -14,7 +14,8 @@ from modan_usd.character.pinocchio_model import build_model, link_placements
 
 def rest_points_world_m(character: Character) -> np.ndarray:
     """Joint origins and segment ends at rest, world frame, (2n, 3) m."""
-    T = link_placements(build_model(character), build_model(character).neutral())
+    kin = build_model(character)
+    T = link_placements(kin, kin.neutral())
     ends = np.stack([segment_end_m(character, i) for i in range(len(character.links))])
     far = np.einsum("nij,nj->ni", T[:, :3, :3], ends) + T[:, :3, 3]
     return np.vstack([T[:, :3, 3], far])

@@ -14,8 +14,6 @@ from typing import Any
 from modan_usd.cli.common import EXIT_FAILED, add_json, emit, message
 from modan_usd.errors import InputError
 
-STEPS: list[tuple[str, str]] = []
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``demo`` subcommand."""
@@ -49,12 +47,11 @@ def run(args: argparse.Namespace) -> int:
         stage = new_stage()
         write_character(stage, character)
         path = save_stage_as(stage, out / f"humanoid{dof}.usda")
-        entry = summarize(character) | {"file": path.name}
-        entry.update(_check(path))
-        failed |= entry.get("check_errors", 0) > 0
+        entry = summarize(character) | {"file": path.name} | _check(path)
+        failed |= entry["check_errors"] > 0
         summary["characters"][f"humanoid{dof}"] = entry
         message(f"demo: wrote {path} ({dof} DOF, {entry['total_mass_kg']:.1f} kg, {entry['height_m']:.3f} m, "
-                f"check: {entry.get('check_errors', '-')} errors, {entry.get('check_warnings', '-')} warnings)")
+                f"check: {entry['check_errors']} errors, {entry['check_warnings']} warnings)")
     summary["pose"] = _pose(out / "humanoid54.usda", out / "pose.usda")
     failed |= summary["pose"]["status"] != "converged"
     message(f"demo: posed humanoid54 (left hand reaching, both feet pinned): {summary['pose']['status']}, "
@@ -214,10 +211,8 @@ def _playblast(stage_path: Path, out: Path) -> dict[str, Any]:
 
 
 def _check(path: Path) -> dict[str, Any]:
-    """Run the consistency checker when it is available."""
-    try:
-        from modan_usd.usd.consistency import check_stage_file
-    except ImportError:
-        return {}
+    """Run the consistency checker on a written character."""
+    from modan_usd.usd.consistency import check_stage_file
+
     report = check_stage_file(path)
     return {"check_errors": len(report.errors), "check_warnings": len(report.warnings)}

@@ -147,7 +147,7 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
         raise InputError(f"--layer '{layer_path}' cannot be a .usdz package; use .usda or .usdc")
     if layer_path.exists() and layer_path.resolve() == input_path:
         raise InputError(f"--layer '{layer_path}' is the input file; edits never go into the input's layers")
-    open_stage(input_path)  # same error messages as every command
+    source = open_stage(input_path)  # same error messages as every command
     folder = layer_path.resolve().parent
     if not folder.is_dir() or not os.access(folder, os.W_OK):
         raise InputError(f"cannot write --layer '{layer_path}': folder '{folder}' does not exist or is not writable")
@@ -166,7 +166,7 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
         layer.subLayerPaths.append(relative)
     stage = Usd.Stage.Open(layer)
     stage.SetEditTarget(stage.GetRootLayer())
-    _copy_metadata(Usd.Stage.Open(str(input_path)), stage)
+    _copy_metadata(source, stage)
     return stage
 
 

@@ -197,3 +197,34 @@ def test_real_x_input_orbits_the_camera(walk, tmp_path):
     finally:
         xvfb.terminate()
         xvfb.wait(timeout=10)
+
+
+def test_a_recorded_span_muted_in_the_panel_is_dropped_and_a_kept_one_saved(walk, tmp_path):
+    """Two spans recorded while playing; the first muted with its checkbox (USD layer muting), Keep, Save."""
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    before = sha(walk)
+    layer = tmp_path / "spans.usda"
+
+    def drag(at: int, moves: int) -> list[dict]:
+        return [{"at": at, "mouse_to_link": "RightHand"}, {"at": at + 1, "press": 0},
+                *({"at": at + 2 + k, "mouse_by": [2, -3]} for k in range(moves)),
+                {"at": at + 2 + moves, "release": 0}]
+
+    def click(at: int, widget: str) -> list[dict]:
+        return [{"at": at, "mouse_to_widget": widget}, {"at": at + 1, "press": 0}, {"at": at + 2, "release": 0}]
+
+    script = [{"at": 2, "action": "record"}, {"at": 3, "action": "play"}, *drag(4, 6), *click(14, "mute:0"),
+              *drag(18, 5), {"at": 27, "action": "play"}, *click(29, "keep"), {"at": 33, "action": "save"}]
+    (tmp_path / "spans.json").write_text(json.dumps(script))
+    result = view(walk, "--layer", layer, "--frames", 35, "--script", tmp_path / "spans.json")
+    assert result.returncode == 0, result.stderr
+    assert sha(walk) == before
+    doc = Document(walk)
+    _, Q = read_motion(open_stage(layer), doc.kin, doc.frames)
+    changed = np.flatnonzero(np.abs(Q - doc.base_Q).max(axis=1) > 1e-4)
+    assert changed.size >= 4, changed  # the second span's frames, kept
+    assert changed.min() >= 9, changed  # the first span (frames about 1..7) was muted, so not kept
+    assert "modan_span" not in layer.read_text()  # one file: no span layer left in it

@@ -22,9 +22,8 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
 from modan_usd.errors import ModanError
-from modan_usd_viewer import panels, picking, plots
+from modan_usd_viewer import panels, picking, plots, script, span_layers
 from modan_usd_viewer.jobs import JobRunner, MotionOutcome, apply_outcome, interpolate_job, optimize_job
-from modan_usd_viewer.recording import write_times
 from modan_usd_viewer.state import Document, PoseDrag, ViewerState, advance_time, point_on_view_plane
 from modan_usd_viewer.viewport import EditableScene, Viewport, local_transforms_of_q, skeleton_of
 
@@ -181,8 +180,7 @@ class App:
         if span is None:
             self.state.status = "nothing recorded"
             return
-        write_times(self.doc.edit_stage, self.doc.kin, rec, span.times)
-        self.doc.dirty = True
+        span_layers.commit(self.doc, span)
         self._refresh()
         first, last = span.times[0], span.times[-1]
         self.state.status = f"{drag.link}: {len(span.poses)} frame(s) {first:g}..{last:g} into the layer"
@@ -200,12 +198,10 @@ class App:
         if self.jobs.busy:
             self.state.status = "busy: wait for the running job"
             return
-        span = self.doc.recording.undo()
+        span = span_layers.undo(self.doc)
         if span is None:
             self.state.status = "nothing to undo"
             return
-        write_times(self.doc.edit_stage, self.doc.kin, self.doc.recording, span.times)
-        self.doc.dirty = True
         self._refresh()
         self.state.status = f"undid {span.label} ({len(span.poses)} frames)"
 
@@ -214,14 +210,40 @@ class App:
         if self.jobs.busy:
             self.state.status = "busy: wait for the running job"
             return
-        span = self.doc.recording.redo()
+        span = span_layers.redo(self.doc)
         if span is None:
             self.state.status = "nothing to redo"
             return
-        write_times(self.doc.edit_stage, self.doc.kin, self.doc.recording, span.times)
-        self.doc.dirty = True
         self._refresh()
         self.state.status = f"redid {span.label}"
+
+    def mute_span(self, index: int = -1, muted: bool | None = None) -> None:
+        """Mute (hide) or unmute a recorded span with USD layer muting (default: toggle the last span)."""
+        if self.jobs.busy or self.drag is not None:
+            self.state.status = "busy: wait for the running job or drag"
+            return
+        spans = self.doc.recording.spans
+        if not spans:
+            self.state.status = "no recorded span to mute"
+            return
+        i = index % len(spans) if -len(spans) <= index < len(spans) else index
+        try:
+            span = span_layers.set_muted(self.doc, i, (not spans[i].muted) if muted is None else muted)
+        except IndexError as exc:
+            self.state.status = str(exc)
+            return
+        self._refresh()
+        self.state.status = f"span {i + 1} ({span.label}) {'muted' if span.muted else 'unmuted'}"
+
+    def keep_spans(self) -> None:
+        """Keep the recorded spans: merge the shown motion into the recording layer (no more undo)."""
+        if self.jobs.busy or self.drag is not None:
+            self.state.status = "busy: wait for the running job or drag"
+            return
+        kept, dropped = span_layers.keep(self.doc)
+        self._refresh()
+        self.state.status = (f"kept {kept} span(s) in the layer" + (f", dropped {dropped} muted/undone" if dropped
+                                                                    else "")) if kept or dropped else "no spans"
 
     def set_attribute(self, link: str, attr: str, value: Any) -> bool:
         """Write a link attribute into the edit layer (a refused value is said in the status line)."""
@@ -249,6 +271,7 @@ class App:
         """Key the shown pose at the current frame (written into the layer)."""
         if not self._motion_editable():
             return
+        span_layers.keep(self.doc)  # a key is written into the recording layer: pending spans are kept first
         t = self.doc.add_key(self.state.time)
         self.state.time, self.state.playing = t, False
         self._refresh()
@@ -309,6 +332,8 @@ class App:
             self.state.status = self.job_report
             return
         outcome: MotionOutcome = job.result
+        if outcome.write:
+            span_layers.keep(self.doc)  # the result replaces the whole motion: pending spans are kept first
         try:
             wrote = apply_outcome(self.doc.edit_stage, self.doc.kin, outcome)
         except ModanError as exc:
@@ -334,78 +359,12 @@ class App:
     # ------------------------------------------------------------------ scripted input
 
     def link_pixel(self, link: str) -> tuple[float, float]:
-        """Window coordinates of a visible pixel of a link (its id pixel nearest their centroid).
-
-        Raises:
-            LookupError: When the link shows no pixel in the viewport.
-        """
-        j = self.joint_of_link.get(link)
-        w, h = self.viewport.size
-        ids = np.frombuffer(self.viewport.id_fbo.read(components=1, dtype="u4"), dtype=np.uint32).reshape(h, w)
-        rows, cols = np.nonzero(ids == picking.encode(self.skeleton, j)) if j is not None else ((), ())
-        if len(rows) == 0:
-            raise LookupError(f"link '{link}' is not visible in the viewport")
-        k = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
-        return self.view_origin[0] + cols[k] + 0.5, self.view_origin[1] + rows[k] + 0.5
+        """Window coordinates of a visible pixel of a link (see :func:`modan_usd_viewer.script.link_pixel`)."""
+        return script.link_pixel(self, link)
 
     def replay(self) -> None:
-        """Feed this frame's scripted events to ImGui's io (called before each new frame).
-
-        Events (JSON objects, ``at`` = frame number): ``{"mouse_to_link": NAME}``,
-        ``{"mouse_to_widget": ATTR}`` (an attribute editor field drawn last frame; ``revert:ATTR``: its
-        Revert button), ``{"text": "4.5"}`` (typed characters),
-        ``{"mouse_to": [x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"press": BUTTON}``,
-        ``{"release": BUTTON}``, ``{"key": "p"}`` (pressed this frame, released the
-        next) and ``{"action": "play" | "record" | "undo" | "redo" | "save" | "add_key" | "delete_key" |
-        "interpolate" | "optimize" | "wait"}``, ``{"action": "time", "time": T}``, ``{"action": "select",
-        "link": NAME}``, ``{"action": "set_attribute" | "revert_attribute", "link": NAME, "attr": ATTR,
-        "value": V}``.
-        """
-        io = imgui.get_io()
-        while self.script and int(self.script[0].get("at", 0)) <= self.state.frame:
-            event = self.script.pop(0)
-            if "mouse_to_link" in event:
-                self._mouse = self.link_pixel(event["mouse_to_link"])
-            if "mouse_to" in event:
-                self._mouse = (float(event["mouse_to"][0]), float(event["mouse_to"][1]))
-            if "mouse_to_widget" in event:
-                x0, y0, x1, y1 = self.widget_rects[str(event["mouse_to_widget"])]
-                self._mouse = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
-            if "mouse_by" in event:
-                self._mouse = (self._mouse[0] + float(event["mouse_by"][0]),
-                               self._mouse[1] + float(event["mouse_by"][1]))
-            io.add_mouse_pos_event(*self._mouse)
-            if "press" in event:
-                io.add_mouse_button_event(int(event["press"]), True)
-            if "release" in event:
-                io.add_mouse_button_event(int(event["release"]), False)
-            if "text" in event:
-                io.add_input_characters_utf8(str(event["text"]))
-            if "key" in event:
-                key = getattr(imgui.Key, str(event["key"]).lower())
-                io.add_key_event(key, True)
-                self.script.insert(0, {"at": self.state.frame + 1, "key_up": event["key"]})
-            if "key_up" in event:
-                io.add_key_event(getattr(imgui.Key, str(event["key_up"]).lower()), False)
-            action = event.get("action")
-            if action == "play":
-                self.toggle_play()
-            elif action == "record":
-                self.state.recording = not self.state.recording
-            elif action in ("undo", "redo", "save", "add_key", "delete_key"):
-                getattr(self, action)()
-            elif action in ("interpolate", "optimize"):
-                getattr(self, f"run_{action}")()
-            elif action == "wait":  # block until the running job is done and take its result
-                self.poll_jobs(wait_s=float(event.get("timeout_s", 300.0)))
-            elif action == "time":
-                self.state.time, self.state.playing = float(event["time"]), False
-            elif action == "select":
-                self.state.selection = str(event["link"])
-            elif action == "set_attribute":
-                self.set_attribute(str(event["link"]), str(event["attr"]), event["value"])
-            elif action == "revert_attribute":
-                self.revert_attribute(str(event["link"]), str(event["attr"]))
+        """Feed this frame's scripted events to ImGui's io (see :func:`modan_usd_viewer.script.replay`)."""
+        script.replay(self)
 
     # ------------------------------------------------------------------ callbacks
 

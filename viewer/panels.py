@@ -13,6 +13,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from modan_usd.errors import ModanError
+from modan_usd_viewer import edit_panels
 from modan_usd_viewer.attributes import KIND_COLORS, AttributeRow, editor_rows
 from modan_usd_viewer.camera import project
 from modan_usd_viewer.state import point_on_view_plane, step_frame
@@ -142,13 +143,14 @@ def timeline_panel(app: App) -> None:
                                     "time %.2f")
     if changed:
         state.time, state.playing = float(t), False
-    recorded = app.doc.recording.recorded_times()
     draw = imgui.get_window_draw_list()
     lo, hi = imgui.get_item_rect_min(), imgui.get_item_rect_max()
-    if recorded.size and state.end > state.start:
-        for t in recorded:  # a red tick per recorded frame under the slider
-            x = lo.x + (hi.x - lo.x) * (t - state.start) / (state.end - state.start)
-            draw.add_line(imgui.ImVec2(x, hi.y), imgui.ImVec2(x, hi.y + 4), _u32(PIN_COLOR), 2.0)
+    for muted, color in ((True, edit_panels.MUTED_COLOR), (False, PIN_COLOR)):
+        recorded = app.doc.recording.recorded_times(muted=muted)
+        if recorded.size and state.end > state.start:
+            for t in recorded:  # a tick per recorded frame under the slider (red; grey: muted)
+                x = lo.x + (hi.x - lo.x) * (t - state.start) / (state.end - state.start)
+                draw.add_line(imgui.ImVec2(x, hi.y), imgui.ImVec2(x, hi.y + 4), _u32(color), 2.0)
     if app.keys.size and state.end > state.start:
         for t in app.keys:  # a yellow diamond per key on the slider's top edge
             x = lo.x + (hi.x - lo.x) * (float(t) - state.start) / (state.end - state.start)
@@ -252,6 +254,7 @@ def recording_panel(app: App) -> None:
     if imgui.button("Save" + (" *" if doc.dirty else "")):
         app.save()
     imgui.text(f"spans: {len(doc.recording.spans)}   frames recorded: {doc.recording.recorded_times().size}")
+    edit_panels.spans_list(app)
     imgui.text_wrapped(f"layer: {doc.layer_path}")
     _, state.show_joints = imgui.checkbox("Show joints", state.show_joints)
     if imgui.button("Frame (F)"):
@@ -344,7 +347,7 @@ def status_line(app: App) -> None:
 
 
 def handle_keys(app: App) -> None:
-    """Space play/pause, arrows step, P pin, R record, F frame, K / Shift+K key, Ctrl+Z/Y undo/redo, Ctrl+S save."""
+    """The keys: Space, arrows, P, R, M (mute the last span), F, K / Shift+K, Ctrl+Z/Y, Ctrl+S (docs/viewer.md)."""
     io = imgui.get_io()
     if io.want_text_input:
         return
@@ -370,3 +373,5 @@ def handle_keys(app: App) -> None:
             app.save()
     elif imgui.is_key_pressed(imgui.Key.r, False):
         s.recording = not s.recording
+    if imgui.is_key_pressed(imgui.Key.m, False) and not io.key_ctrl:
+        app.mute_span()

@@ -31,10 +31,14 @@ class Span:
     Attributes:
         poses: Frame time code to (nq,) pose, in recording order.
         label: What was recorded (e.g. the dragged link).
+        muted: Hidden (its USD layer muted): the motion shows what lies under it.
+        layer: The span's USD layer (an opaque handle of ``modan_usd.usd.recording_layers``), or None.
     """
 
     poses: dict[float, np.ndarray] = field(default_factory=dict)
     label: str = ""
+    muted: bool = False
+    layer: Any = None
 
     @property
     def times(self) -> np.ndarray:
@@ -106,27 +110,45 @@ class RecordingSession:
         return span
 
     def q_at(self, time: float) -> np.ndarray:
-        """The pose at the frame nearest ``time``: the open span, the latest span covering it, or the base."""
+        """The pose at the frame nearest ``time``: the open span, the latest unmuted span covering it, or the base."""
         frame = self.snap(time)
         for span in ([self.open] if self.open is not None else []) + self.spans[::-1]:
-            if frame in span.poses:
+            if frame in span.poses and not span.muted:
                 return span.poses[frame].copy()
         return self.base_Q[nearest_frame_index(self.frames, frame)].copy()
 
-    def recorded_times(self) -> np.ndarray:
-        """Every frame some committed span covers."""
+    def recorded_times(self, *, muted: bool = False) -> np.ndarray:
+        """Every frame some committed unmuted span covers (``muted=True``: the muted spans' frames)."""
         times: set[float] = set()
         for span in self.spans:
-            times.update(span.poses)
+            if span.muted == muted:
+                times.update(span.poses)
         return np.array(sorted(times))
 
-    def merged(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(frames, Q)``: the whole motion as shown (base with the committed spans on top)."""
+    def merged(self, upto: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(frames, Q)``: the motion as shown: the base with the unmuted committed spans on top.
+
+        Args:
+            upto: Only the spans before index ``upto + 1`` (what the layer of span ``upto`` holds).
+        """
         Q = self.base_Q.copy()
-        for span in self.spans:
+        for span in self.spans[: None if upto is None else upto + 1]:
+            if span.muted:
+                continue
             for t, q in span.poses.items():
                 Q[nearest_frame_index(self.frames, t)] = q
         return self.frames.copy(), Q
+
+    def keep(self) -> list[Span]:
+        """Make the shown motion the new base: the unmuted spans are kept, the muted dropped.
+
+        Returns:
+            Every span that left the session (committed and undone), so their layers can be dropped.
+        """
+        _, self.base_Q = self.merged()
+        gone = self.spans + self.redo_stack
+        self.spans, self.redo_stack = [], []
+        return gone
 
 
 def write_times(stage: Any, kin: Any, session: RecordingSession, times: np.ndarray) -> None:

@@ -403,8 +403,14 @@ class Document:
         return t
 
     def reload_motion(self) -> None:
-        """Read the base motion again from the edit stage (after a solver wrote it); recorded spans restart."""
+        """Read the base motion again from the edit stage (after a solver wrote it); recorded spans restart.
+
+        Pending spans are kept first (merged into the layer), so their layers no longer hide it.
+        """
         from modan_usd.usd.motion_io import read_motion
+        from modan_usd_viewer import span_layers
+
+        span_layers.keep(self)
 
         _, self.base_Q = read_motion(self.edit_stage, self.kin, self.frames)
         self.recording = RecordingSession(self.frames, self.base_Q)
@@ -422,15 +428,15 @@ class Document:
 
     def autosave(self) -> Path:
         """Write the edit layer to :meth:`autosave_path` (the layer itself and ``dirty`` stay as they are)."""
-        from modan_usd.usd.stage_io import save_edit_layer
+        from modan_usd_viewer import span_layers
 
-        return save_edit_layer(self.edit_stage, self.autosave_path(), self.stage_path)
+        return span_layers.save(self, self.autosave_path())
 
     def save(self) -> Path:
-        """Write the edit layer atomically (the input's layers are never written)."""
-        from modan_usd.usd.stage_io import save_edit_layer
+        """Write the edit layer atomically, recorded spans merged in (the input's layers are never written)."""
+        from modan_usd_viewer import span_layers
 
-        path = save_edit_layer(self.edit_stage, self.layer_path, self.stage_path)
+        path = span_layers.save(self, self.layer_path)
         self.dirty = False
         return path
 

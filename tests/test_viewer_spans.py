@@ -1,0 +1,140 @@
+"""Recorded spans as USD layers (no window): undo, redo, mute with USD layer muting, keep, save."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+
+import numpy as np
+import pytest
+from test_render_support import humanoid_stage, save
+
+pytest.importorskip("moderngl")
+
+from modan_usd_viewer import span_layers  # noqa: E402
+from modan_usd_viewer.state import Document, PoseDrag  # noqa: E402
+
+FEET = ("LeftFoot", "RightFoot")
+
+
+def sha(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    stage, _ = humanoid_stage(54, frames=24)
+    return save(stage, tmp_path_factory.mktemp("spans") / "walk.usda")
+
+
+def _record(doc: Document, link: str, times, offset) -> object:
+    drag = PoseDrag(doc.kin, doc.base_q(times[0]), link, FEET)
+    rec = doc.recording
+    rec.begin(link)
+    for t in times:
+        rec.add(t, drag.solve_over(doc.base_q(t), np.asarray(offset, dtype=float)))
+    span = rec.end()
+    span_layers.commit(doc, span)
+    return span
+
+
+def _shown(doc: Document, stage=None) -> np.ndarray:
+    from modan_usd.usd.motion_io import read_motion
+
+    return read_motion(stage or doc.edit_stage, doc.kin, doc.frames)[1]
+
+
+def test_each_span_has_a_layer_that_muting_hides_and_unmuting_shows(walk, tmp_path):
+    from modan_usd.usd.recording_layers import is_span_muted
+    from modan_usd.usd.recording_layers import span_layers as attached
+
+    before = sha(walk)
+    doc = Document(walk, tmp_path / "rec.usda")
+    a = _record(doc, "RightHand", [3, 4, 5, 6, 7, 8], [0.0, 0.15, 0.1])
+    b = _record(doc, "LeftHand", [6, 7, 8, 9, 10], [0.0, 0.1, -0.1])
+    assert attached(doc.edit_stage) == [b.layer.identifier, a.layer.identifier]  # strongest first
+    np.testing.assert_allclose(_shown(doc), doc.recording.merged()[1], atol=1e-5)
+    base = doc.base_Q
+    assert np.abs(_shown(doc)[3] - base[3]).max() > 1e-2
+
+    span_layers.set_muted(doc, 0, True)  # mute A: USD layer muting, B still shows
+    assert is_span_muted(doc.edit_stage, a.layer) and a.muted
+    shown = _shown(doc)
+    np.testing.assert_allclose(shown[[3, 4, 5]], base[[3, 4, 5]], atol=1e-5)  # A's own frames: the base
+    np.testing.assert_allclose(shown[9], b.poses[9.0], atol=1e-5)
+    np.testing.assert_allclose(shown, doc.recording.merged()[1], atol=1e-5)
+    assert np.abs(shown[9] - base[9]).max() > 1e-2  # B's frames still edited
+
+    span_layers.set_muted(doc, 0, False)
+    np.testing.assert_allclose(_shown(doc)[3], a.poses[3.0], atol=1e-5)
+    span_layers.set_muted(doc, 1, True)  # mute the top span: A shows alone
+    np.testing.assert_allclose(_shown(doc)[9], base[9], atol=1e-5)
+    np.testing.assert_allclose(_shown(doc)[7], a.poses[7.0], atol=1e-5)
+    span_layers.set_muted(doc, 1, False)
+    with pytest.raises(IndexError):
+        span_layers.set_muted(doc, 5, True)
+    assert sha(walk) == before and not (tmp_path / "rec.usda").exists()
+
+
+def test_undo_redo_take_the_layer_out_and_back(walk, tmp_path):
+    from modan_usd.usd.recording_layers import span_layers as attached
+
+    doc = Document(walk, tmp_path / "rec.usda")
+    a = _record(doc, "RightHand", [2, 3, 4], [0.0, 0.15, 0.1])
+    b = _record(doc, "RightHand", [3, 4, 5], [0.1, 0.0, 0.1])
+    assert span_layers.undo(doc) is b and attached(doc.edit_stage) == [a.layer.identifier]
+    np.testing.assert_allclose(_shown(doc)[5], doc.base_Q[5], atol=1e-5)
+    np.testing.assert_allclose(_shown(doc)[3], a.poses[3.0], atol=1e-5)
+    span_layers.set_muted(doc, 0, True)  # changed under the undone span: redo rewrites its layer
+    assert span_layers.redo(doc) is b
+    np.testing.assert_allclose(_shown(doc)[2], doc.base_Q[2], atol=1e-5)
+    np.testing.assert_allclose(_shown(doc)[4], b.poses[4.0], atol=1e-5)
+    assert span_layers.undo(doc) is b and span_layers.undo(doc) is a and span_layers.undo(doc) is None
+    np.testing.assert_allclose(_shown(doc), doc.base_Q, atol=1e-5)
+    assert attached(doc.edit_stage) == []
+
+
+def test_save_merges_the_shown_spans_and_keeps_them_mutable(walk, tmp_path):
+    from modan_usd.usd.stage_io import open_stage
+
+    before = sha(walk)
+    layer = tmp_path / "rec.usda"
+    doc = Document(walk, layer)
+    a = _record(doc, "RightHand", [3, 4, 5], [0.0, 0.15, 0.1])
+    doc.save()
+    np.testing.assert_allclose(_shown(doc, open_stage(layer))[4], a.poses[4.0], atol=1e-5)
+    span_layers.set_muted(doc, 0, True)  # still mutable after the save
+    np.testing.assert_allclose(_shown(doc)[4], doc.base_Q[4], atol=1e-5)
+    doc.save()  # a muted span is not in the file
+    np.testing.assert_allclose(_shown(doc, open_stage(layer)), doc.base_Q, atol=1e-5)
+    reopened = Document(walk, layer)  # the saved layer, reopened as an existing layer, saves in place too
+    b = _record(reopened, "LeftHand", [6, 7], [0.0, 0.1, 0.0])
+    reopened.save()
+    span_layers.set_muted(reopened, 0, True)
+    np.testing.assert_allclose(_shown(reopened)[6], reopened.base_Q[6], atol=1e-5)  # root not flattened in memory
+    on_disk = shutil.copy(layer, tmp_path / "copy.usda")  # this process's registry holds the layer as in memory
+    np.testing.assert_allclose(_shown(reopened, open_stage(on_disk))[6], b.poses[6.0], atol=1e-5)
+    assert sha(walk) == before
+
+
+def test_keep_merges_into_the_recording_layer_and_drops_the_layers(walk, tmp_path):
+    from modan_usd.usd.recording_layers import span_layers as attached
+    from modan_usd.usd.stage_io import open_stage
+
+    before = sha(walk)
+    layer = tmp_path / "rec.usda"
+    doc = Document(walk, layer)
+    a = _record(doc, "RightHand", [3, 4, 5], [0.0, 0.15, 0.1])
+    b = _record(doc, "LeftHand", [10, 11], [0.0, 0.1, 0.0])
+    span_layers.set_muted(doc, 1, True)
+    assert span_layers.keep(doc) == (1, 1)
+    assert attached(doc.edit_stage) == [] and not doc.recording.spans
+    shown = _shown(doc)
+    np.testing.assert_allclose(shown[4], a.poses[4.0], atol=1e-5)
+    np.testing.assert_allclose(shown[10], doc.base_Q[10], atol=1e-5)  # the muted span was dropped
+    assert not np.allclose(shown[10], b.poses[10.0], atol=1e-3)
+    np.testing.assert_allclose(doc.base_Q, shown, atol=1e-5)  # the kept motion is the new base
+    assert not doc.edit_stage.GetMutedLayers()
+    doc.save()
+    np.testing.assert_allclose(_shown(doc, open_stage(layer)), shown, atol=1e-5)
+    assert sha(walk) == before

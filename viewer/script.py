@@ -1,0 +1,126 @@
+"""Scripted input for ``--script`` (tests, headless checks): events fed to ImGui's io, and viewer actions.
+
+Events are JSON objects with an ``at`` frame (``docs/viewer.md``, *Test
+mode*). Input events go through ImGui's io before the frame (no timing
+races): ``{"mouse_to_link": NAME}``, ``{"mouse_to_widget": ID}`` (a widget
+drawn last frame: an attribute field ``modan:mass``, its Revert button
+``revert:modan:mass``, or any id in ``App.widget_rects``), ``{"mouse_to":
+[x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"press": BUTTON}``, ``{"release":
+BUTTON}``, ``{"key": "p"}`` (down this frame, up the next; ``"shift+k"``
+holds Shift too) and ``{"text": "4.5"}``. Actions call the app directly:
+``{"action": NAME, ...}`` with the names of :data:`ACTIONS`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from imgui_bundle import imgui
+
+from modan_usd_viewer import picking
+
+if TYPE_CHECKING:
+    from modan_usd_viewer.app import App
+
+
+def _toggle_record(app: App, event: dict[str, Any]) -> None:
+    app.state.recording = not app.state.recording
+
+
+def _time(app: App, event: dict[str, Any]) -> None:
+    app.state.time, app.state.playing = float(event["time"]), False
+
+
+def _select(app: App, event: dict[str, Any]) -> None:
+    app.state.selection = str(event["link"])
+
+
+def _mute(app: App, event: dict[str, Any]) -> None:
+    app.mute_span(int(event.get("span", -1)), event.get("muted"))
+
+
+ACTIONS: dict[str, Any] = {
+    "play": lambda app, e: app.toggle_play(),
+    "record": _toggle_record,
+    "undo": lambda app, e: app.undo(),
+    "redo": lambda app, e: app.redo(),
+    "save": lambda app, e: app.save(),
+    "add_key": lambda app, e: app.add_key(),
+    "delete_key": lambda app, e: app.delete_key(),
+    "interpolate": lambda app, e: app.run_interpolate(),
+    "optimize": lambda app, e: app.run_optimize(),
+    "wait": lambda app, e: app.poll_jobs(wait_s=float(e.get("timeout_s", 300.0))),
+    "time": _time,
+    "select": _select,
+    "set_attribute": lambda app, e: app.set_attribute(str(e["link"]), str(e["attr"]), e["value"]),
+    "revert_attribute": lambda app, e: app.revert_attribute(str(e["link"]), str(e["attr"])),
+    "mute": _mute,
+    "keep": lambda app, e: app.keep_spans(),
+}
+"""Scripted actions: name -> ``f(app, event)``."""
+
+
+def link_pixel(app: App, link: str) -> tuple[float, float]:
+    """Window coordinates of a visible pixel of a link (its id pixel nearest their centroid).
+
+    Raises:
+        LookupError: When the link shows no pixel in the viewport.
+    """
+    j = app.joint_of_link.get(link)
+    w, h = app.viewport.size
+    ids = np.frombuffer(app.viewport.id_fbo.read(components=1, dtype="u4"), dtype=np.uint32).reshape(h, w)
+    rows, cols = np.nonzero(ids == picking.encode(app.skeleton, j)) if j is not None else ((), ())
+    if len(rows) == 0:
+        raise LookupError(f"link '{link}' is not visible in the viewport")
+    k = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
+    return app.view_origin[0] + cols[k] + 0.5, app.view_origin[1] + rows[k] + 0.5
+
+
+def _key(name: str) -> tuple[Any, bool]:
+    """The ImGui key of ``"k"`` / ``"shift+k"`` and whether Shift is held."""
+    shift, _, base = str(name).lower().rpartition("+")
+    return getattr(imgui.Key, base), shift == "shift"
+
+
+def replay(app: App) -> None:
+    """Feed this frame's scripted events to ImGui's io and run its actions (called before each new frame).
+
+    Raises:
+        KeyError, LookupError, ValueError: A bad event (the run ends with its message).
+    """
+    io = imgui.get_io()
+    while app.script and int(app.script[0].get("at", 0)) <= app.state.frame:
+        event = app.script.pop(0)
+        if "mouse_to_link" in event:
+            app._mouse = link_pixel(app, event["mouse_to_link"])
+        if "mouse_to" in event:
+            app._mouse = (float(event["mouse_to"][0]), float(event["mouse_to"][1]))
+        if "mouse_to_widget" in event:
+            x0, y0, x1, y1 = app.widget_rects[str(event["mouse_to_widget"])]
+            app._mouse = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+        if "mouse_by" in event:
+            app._mouse = (app._mouse[0] + float(event["mouse_by"][0]), app._mouse[1] + float(event["mouse_by"][1]))
+        io.add_mouse_pos_event(*app._mouse)
+        if "press" in event:
+            io.add_mouse_button_event(int(event["press"]), True)
+        if "release" in event:
+            io.add_mouse_button_event(int(event["release"]), False)
+        if "text" in event:
+            io.add_input_characters_utf8(str(event["text"]))
+        if "key" in event:
+            key, shift = _key(event["key"])
+            if shift:
+                io.add_key_event(imgui.Key.mod_shift, True)
+            io.add_key_event(key, True)
+            app.script.insert(0, {"at": app.state.frame + 1, "key_up": event["key"]})
+        if "key_up" in event:
+            key, shift = _key(event["key_up"])
+            io.add_key_event(key, False)
+            if shift:
+                io.add_key_event(imgui.Key.mod_shift, False)
+        action = event.get("action")
+        if action is not None:
+            if action not in ACTIONS:
+                raise ValueError(f"unknown action '{action}'; valid: {', '.join(ACTIONS)}")
+            ACTIONS[action](app, event)

@@ -228,3 +228,41 @@ def test_a_recorded_span_muted_in_the_panel_is_dropped_and_a_kept_one_saved(walk
     assert changed.size >= 4, changed  # the second span's frames, kept
     assert changed.min() >= 9, changed  # the first span (frames about 1..7) was muted, so not kept
     assert "modan_span" not in layer.read_text()  # one file: no span layer left in it
+
+
+@pytest.fixture(scope="module")
+def jump_keys(tmp_path_factory):
+    from motions import vertical_jump
+
+    from modan_usd import build_humanoid, build_model
+    from modan_usd.usd.character_writer import write_character
+    from modan_usd.usd.pose_io import write_poses
+    from modan_usd.usd.stage_io import new_stage, save_stage_as
+
+    kin = build_model(build_humanoid(54))
+    keys = vertical_jump().keyframes()
+    stage = new_stage()
+    write_character(stage, kin.character)
+    write_poses(stage, kin, keys.times_s * 30.0, keys.Q, key=True)
+    return save_stage_as(stage, tmp_path_factory.mktemp("window_keys") / "jump_keys.usda")
+
+
+def test_a_key_grabbed_with_the_button_and_dropped_with_g_moves(jump_keys, tmp_path):
+    from modan_usd.usd.motion_io import sample_times
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    before = sha(jump_keys)
+    keys = Document(jump_keys).key_times()
+    k0, k1 = float(keys[1]), float(keys[1]) + 2
+    layer = tmp_path / "moved.usda"
+    script = [{"at": 2, "action": "time", "time": k0}, {"at": 4, "mouse_to_widget": "move_key"},
+              {"at": 5, "press": 0}, {"at": 6, "release": 0}, {"at": 8, "action": "time", "time": k1},
+              {"at": 9, "mouse_to": [400, 300]}, {"at": 10, "key": "g"}, {"at": 13, "action": "save"}]
+    (tmp_path / "k.json").write_text(json.dumps(script))
+    result = view(jump_keys, "--layer", layer, "--frames", 15, "--script", tmp_path / "k.json")
+    assert result.returncode == 0, result.stderr
+    moved = Document(jump_keys, layer)
+    assert k1 in moved.key_times() and k0 not in moved.key_times()
+    times = sample_times(open_stage(layer))
+    assert k1 in times and k0 not in times and sha(jump_keys) == before

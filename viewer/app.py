@@ -72,6 +72,7 @@ class App:
         self.job_report = ""
         self.optimize_iterations = 100
         self.keys = doc.key_times()
+        self.key_grab: float | None = None
         self.plot_cache: Any = None
         self.widget_rects: dict[str, tuple[float, float, float, float]] = {}
         self._last_autosave = time.monotonic()
@@ -287,6 +288,40 @@ class App:
             return
         self._refresh()
         self.state.status = f"deleted the key at {t:g}"
+
+    def grab_key(self) -> None:
+        """Start moving the key at the current frame (:meth:`drop_key` puts it at the frame then shown)."""
+        if not self._motion_editable():
+            return
+        t = self.doc.recording.snap(self.state.time)
+        if not (self.keys.size and np.isclose(self.keys, t, atol=1e-6).any()):
+            self.state.status = f"no key at {t:g} to move"
+            return
+        self.key_grab = t
+        self.state.status = f"moving the key at {t:g}: scrub to its new frame and drop it (G), Esc cancels"
+
+    def drop_key(self) -> None:
+        """Put the grabbed key at the current frame."""
+        if self.key_grab is None:
+            return
+        self.move_key(self.key_grab, self.state.time)
+        self.key_grab = None
+
+    def move_key(self, from_time: float, to_time: float) -> bool:
+        """Move a key (sample and ``modan:keyTimes`` entry) into the layer; pending spans are kept first."""
+        if not self._motion_editable():
+            return False
+        span_layers.keep(self.doc)
+        try:
+            t0, t1 = self.doc.move_key(from_time, to_time)
+        except ModanError as exc:
+            self.state.status = f"refused: {exc}"
+            return False
+        self.state.time, self.state.playing = t1, False
+        self.live_q = None
+        self._refresh()
+        self.state.status = f"moved the key at {t0:g} to {t1:g}"
+        return True
 
     def run_interpolate(self) -> None:
         """Interpolate the keys in the background (``modan interpolate``'s solver)."""

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
     from modan_usd_viewer.app import App
 
 MUTED_COLOR = (0.55, 0.55, 0.55, 1.0)
+GRAB_COLOR = (0.3, 0.9, 1.0, 1.0)
 
 
 def _remember(app: App, name: str) -> None:
@@ -45,3 +46,22 @@ def spans_list(app: App) -> None:
     _remember(app, "keep")
     if imgui.is_item_hovered():
         imgui.set_tooltip("merge the shown spans into the recording layer (no more undo; muted spans are dropped)")
+
+
+def move_key_buttons(app: App, on_key: bool) -> None:
+    """*Move key* on a key (grab it), then *Drop key* at the frame scrubbed to (or *x* to cancel)."""
+    if app.key_grab is None:
+        imgui.begin_disabled(not on_key)
+        if imgui.button("Move key"):
+            app.grab_key()
+        _remember(app, "move_key")
+        if imgui.is_item_hovered():
+            imgui.set_tooltip("grab this key (G), scrub to its new frame, then Drop (G)")
+        imgui.end_disabled()
+        return
+    if imgui.button(f"Drop {app.key_grab:g} here"):
+        app.drop_key()
+    _remember(app, "drop_key")
+    imgui.same_line()
+    if imgui.small_button("x##grab"):
+        app.key_grab = None

@@ -155,8 +155,9 @@ def timeline_panel(app: App) -> None:
         for t in app.keys:  # a yellow diamond per key on the slider's top edge
             x = lo.x + (hi.x - lo.x) * (float(t) - state.start) / (state.end - state.start)
             c = imgui.ImVec2(x, lo.y + 1)
+            color = edit_panels.GRAB_COLOR if app.key_grab is not None and abs(t - app.key_grab) < 1e-6 else KEY_COLOR
             draw.add_quad_filled(imgui.ImVec2(c.x, c.y - 4), imgui.ImVec2(c.x + 4, c.y), imgui.ImVec2(c.x, c.y + 4),
-                                 imgui.ImVec2(c.x - 4, c.y), _u32(KEY_COLOR))
+                                 imgui.ImVec2(c.x - 4, c.y), _u32(color))
     _key_row(app)
 
 
@@ -183,6 +184,8 @@ def _key_row(app: App) -> None:
         later = app.keys[app.keys > frame + 1e-6]
         if later.size:
             state.time, state.playing = float(later[0]), False
+    imgui.same_line()
+    edit_panels.move_key_buttons(app, on_key)
     imgui.same_line()
     imgui.text(f"{app.keys.size} keys" + (" (on a key)" if on_key else ""))
     imgui.same_line()
@@ -347,7 +350,7 @@ def status_line(app: App) -> None:
 
 
 def handle_keys(app: App) -> None:
-    """The keys: Space, arrows, P, R, M (mute the last span), F, K / Shift+K, Ctrl+Z/Y, Ctrl+S (docs/viewer.md)."""
+    """The keys: Space, arrows, P, R, M (mute the last span), G (grab/drop a key), F, K, Ctrl+Z/Y/S (docs/viewer.md)."""
     io = imgui.get_io()
     if io.want_text_input:
         return
@@ -375,3 +378,7 @@ def handle_keys(app: App) -> None:
         s.recording = not s.recording
     if imgui.is_key_pressed(imgui.Key.m, False) and not io.key_ctrl:
         app.mute_span()
+    if imgui.is_key_pressed(imgui.Key.g, False) and not io.key_ctrl:
+        app.drop_key() if app.key_grab is not None else app.grab_key()
+    if imgui.is_key_pressed(imgui.Key.escape, False) and app.key_grab is not None:
+        app.key_grab, s.status = None, "key move cancelled"

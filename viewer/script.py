@@ -56,6 +56,9 @@ ACTIONS: dict[str, Any] = {
     "set_attribute": lambda app, e: app.set_attribute(str(e["link"]), str(e["attr"]), e["value"]),
     "revert_attribute": lambda app, e: app.revert_attribute(str(e["link"]), str(e["attr"])),
     "mute": _mute,
+    "move_key": lambda app, e: app.move_key(float(e["from"]), float(e["to"])),
+    "grab_key": lambda app, e: app.grab_key(),
+    "drop_key": lambda app, e: app.drop_key(),
     "keep": lambda app, e: app.keep_spans(),
 }
 """Scripted actions: name -> ``f(app, event)``."""

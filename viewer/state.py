@@ -402,6 +402,28 @@ class Document:
         self.dirty = True
         return t
 
+    def move_key(self, from_time: float, to_time: float) -> tuple[float, float]:
+        """Move the key at the frame nearest ``from_time`` to the frame nearest ``to_time`` (sample and mark).
+
+        The recorded spans must be kept first (the motion is rewritten in the layer); the base motion is read
+        again afterwards.
+
+        Returns:
+            ``(from, to)`` time codes.
+
+        Raises:
+            InputError: No key there, or the target is a key already.
+        """
+        from modan_usd.usd.key_edit import move_key
+        from modan_usd_viewer import span_layers
+
+        span_layers.keep(self)
+        t0, t1 = self.recording.snap(from_time), self.recording.snap(to_time)
+        move_key(self.edit_stage, self.kin, t0, t1)
+        self.reload_motion()
+        self.dirty = True
+        return t0, t1
+
     def reload_motion(self) -> None:
         """Read the base motion again from the edit stage (after a solver wrote it); recorded spans restart.
 

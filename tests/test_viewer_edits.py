@@ -1,0 +1,97 @@
+"""Viewer edits without a window: moving keys, pin levels and importances."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+from motions import vertical_jump
+
+from modan_usd import build_humanoid, build_model
+from modan_usd.errors import InputError
+from modan_usd.usd.character_writer import write_character
+from modan_usd.usd.pose_io import write_poses
+from modan_usd.usd.stage_io import new_stage, open_stage, save_stage_as
+
+pytest.importorskip("moderngl")
+
+from modan_usd_viewer.state import Document  # noqa: E402
+
+
+def sha(path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def jump_keys(tmp_path_factory):
+    kin = build_model(build_humanoid(54))
+    keys = vertical_jump().keyframes()
+    stage = new_stage()
+    write_character(stage, kin.character)
+    write_poses(stage, kin, keys.times_s * 30.0, keys.Q, key=True)
+    return save_stage_as(stage, tmp_path_factory.mktemp("keys") / "jump_keys.usda")
+
+
+def test_a_moved_key_takes_its_sample_along(jump_keys, tmp_path):
+    from modan_usd.usd.motion_io import read_motion, sample_times
+
+    before = sha(jump_keys)
+    layer = tmp_path / "moved.usda"
+    doc = Document(jump_keys, layer)
+    keys = doc.key_times()
+    k0, k1 = float(keys[1]), float(keys[1]) + 2.0
+    assert k1 < keys[2]
+    _, q_key = read_motion(doc.edit_stage, doc.kin, np.array([k0]))
+    assert doc.move_key(k0 + 0.3, k1 - 0.2) == (k0, k1)  # snapped to whole frames
+    new_keys = doc.key_times()
+    assert k1 in new_keys and k0 not in new_keys and new_keys.size == keys.size
+    times = sample_times(doc.edit_stage)
+    assert k1 in times and k0 not in times
+    _, q_moved = read_motion(doc.edit_stage, doc.kin, np.array([k1]))
+    np.testing.assert_allclose(q_moved, q_key, atol=1e-5)
+    np.testing.assert_allclose(doc.base_q(k1), q_key[0], atol=1e-5)  # the base motion is read again
+    doc.save()
+    assert list(Document(jump_keys, layer).key_times()) == list(new_keys)
+    assert sample_times(open_stage(jump_keys)).size == keys.size and sha(jump_keys) == before
+
+
+def test_bad_key_moves_are_refused_and_change_nothing(jump_keys, tmp_path):
+    doc = Document(jump_keys, tmp_path / "refused.usda")
+    keys = doc.key_times()
+    before = doc.edit_stage.GetRootLayer().ExportToString()
+    for from_t, to_t, words in (
+        (keys[1], keys[2], "already a key"),
+        (keys[1] + 1, keys[1] + 2, "no key at"),
+        (keys[1], doc.end + 50, "range"),
+    ):
+        with pytest.raises(InputError, match=words):
+            doc.move_key(from_t, to_t) if words != "range" else _raw_move(doc, from_t, to_t)
+    assert doc.edit_stage.GetRootLayer().ExportToString() == before
+    assert doc.move_key(keys[1], keys[1]) == (keys[1], keys[1])  # a move onto itself does nothing
+
+
+def _raw_move(doc, from_t, to_t):
+    from modan_usd.usd.key_edit import move_key
+
+    return move_key(doc.edit_stage, doc.kin, from_t, to_t)  # unsnapped: outside the range
+
+
+def test_app_moves_a_grabbed_key_and_reports_refusals(jump_keys, tmp_path):
+    from modan_usd_viewer.app import App
+
+    app = App(Document(jump_keys, tmp_path / "grab.usda"))
+    keys = app.keys.copy()
+    app.state.time = float(keys[1]) + 1
+    app.grab_key()
+    assert app.key_grab is None and "no key" in app.state.status
+    app.state.time = float(keys[1])
+    app.grab_key()
+    assert app.key_grab == keys[1]
+    app.state.time = float(keys[2])
+    app.drop_key()
+    assert "refused" in app.state.status and list(app.keys) == list(keys) and app.key_grab is None
+    app.grab_key()
+    app.state.time = float(keys[1]) + 1
+    app.drop_key()
+    assert float(keys[1]) + 1 in app.keys and app.doc.dirty

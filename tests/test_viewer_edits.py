@@ -95,3 +95,73 @@ def test_app_moves_a_grabbed_key_and_reports_refusals(jump_keys, tmp_path):
     app.state.time = float(keys[1]) + 1
     app.drop_key()
     assert float(keys[1]) + 1 in app.keys and app.doc.dirty
+
+
+# ----------------------------------------------------------------- pins: level and importance
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    from test_render_support import humanoid_stage, save
+
+    stage, _ = humanoid_stage(54, frames=24)
+    return save(stage, tmp_path_factory.mktemp("pins") / "walk.usda")
+
+
+@pytest.fixture(scope="module")
+def pinned_walk(tmp_path_factory):
+    from test_render_support import humanoid_stage, save
+
+    stage, _ = humanoid_stage(54, frames=24, pins=True)  # HandPin (kind pin) on LeftHand, a foot contact
+    return save(stage, tmp_path_factory.mktemp("pins") / "pinned.usda")
+
+
+def test_pin_level_and_importance_change_what_gives_way_in_the_drag(walk):
+    from modan_usd_viewer.drag import PinPriority, PoseDrag
+
+    doc = Document(walk)
+    q0, names = doc.base_q(5), list(doc.link_names)
+    feet = [names.index(f) for f in ("LeftFoot", "RightFoot")]
+
+    def feet_moved(prio: PinPriority) -> float:  # the hand pulled 1.7 m away: out of reach with the feet held
+        drag = PoseDrag(
+            doc.kin, q0, "RightHand", ("LeftFoot", "RightFoot"), priorities={"LeftFoot": prio, "RightFoot": prio}
+        )
+        for k in range(1, 16):
+            q = drag.move(drag.start_m + k * np.array([0.0, 0.1, 0.05]))
+        return float(np.abs(doc.link_positions(q)[feet] - doc.link_positions(q0)[feet]).max())
+
+    level0, level1, heavy = (
+        feet_moved(PinPriority(0, 1.0)),
+        feet_moved(PinPriority(1, 1.0)),
+        feet_moved(PinPriority(0, 100.0)),
+    )
+    assert level1 > 2 * level0  # below the drag's level the feet give way
+    assert heavy < level0 / 10  # a heavier pin holds more against the drag at the same level
+
+
+def test_stage_pins_load_and_their_priority_goes_into_the_layer(pinned_walk, tmp_path):
+    from modan_usd.usd.annotations_io import read_pins
+    from modan_usd.usd.character_reader import find_skel_root
+    from modan_usd.usd.pin_edit import check_priority
+    from modan_usd_viewer.app import App
+
+    before = sha(pinned_walk)
+    layer = tmp_path / "pins.usda"
+    app = App(Document(pinned_walk, layer))
+    assert app.state.pins == {"LeftHand"} and app.stage_pin_names == {"LeftHand": "HandPin"}
+    assert app.set_pin_priority("LeftHand", 2, 0.5) and app.doc.dirty
+    for level, importance in ((-1, 1.0), (1.5, 1.0), (10, 1.0), (1, -0.1), (1, float("nan")), ("x", 1)):
+        assert not app.set_pin_priority("LeftHand", level, importance)
+        assert app.state.status.startswith("refused")
+        with pytest.raises(InputError):
+            check_priority(level, importance)
+    assert not app.set_pin_priority("RightFoot", 1, 1.0) and "not pinned" in app.state.status
+    app.state.toggle_pin("RightFoot")
+    assert app.set_pin_priority("RightFoot", 1, 3.0)  # a viewer pin: for the drag only
+    assert app.state.pin_priorities["RightFoot"].level == 1
+    app.save()
+    stage = open_stage(layer)
+    pins = {p.name: p for p in read_pins(stage, find_skel_root(stage))}
+    assert (pins["HandPin"].level, pins["HandPin"].importance) == (2, 0.5)
+    assert set(pins) == {"HandPin", "FootContact"} and sha(pinned_walk) == before

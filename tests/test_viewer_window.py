@@ -266,3 +266,25 @@ def test_a_key_grabbed_with_the_button_and_dropped_with_g_moves(jump_keys, tmp_p
     assert k1 in moved.key_times() and k0 not in moved.key_times()
     times = sample_times(open_stage(layer))
     assert k1 in times and k0 not in times and sha(jump_keys) == before
+
+
+def test_a_stage_pin_level_and_importance_edited_in_the_pins_panel(tmp_path):
+    """The Pins panel: type an importance, click the level's +; the stage pin's values go into the layer."""
+    from modan_usd.usd.annotations_io import read_pins
+    from modan_usd.usd.character_reader import find_skel_root
+    from modan_usd.usd.stage_io import open_stage
+
+    stage, _ = humanoid_stage(54, frames=24, pins=True)  # HandPin on LeftHand (level 0, importance 1)
+    path = save(stage, tmp_path / "pinned.usda")
+    before = sha(path)
+    layer = tmp_path / "pins.usda"
+    script = [{"at": 3, "mouse_to_widget": "pin_importance:LeftHand"}, {"at": 4, "press": 0}, {"at": 5, "release": 0},
+              {"at": 7, "text": "2.5"}, {"at": 9, "key": "enter"},
+              {"at": 11, "mouse_to_widget": "pin_level:LeftHand"}, {"at": 11, "mouse_by": [30, 0]},
+              {"at": 12, "press": 0}, {"at": 13, "release": 0}, {"at": 15, "action": "save"}]
+    (tmp_path / "p.json").write_text(json.dumps(script))
+    result = view(path, "--layer", layer, "--frames", 17, "--script", tmp_path / "p.json")
+    assert result.returncode == 0, result.stderr
+    saved = open_stage(layer)
+    pin = {p.name: p for p in read_pins(saved, find_skel_root(saved))}["HandPin"]
+    assert (pin.level, pin.importance) == (1, 2.5) and sha(path) == before

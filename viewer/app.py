@@ -22,9 +22,9 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
 from modan_usd.errors import ModanError
-from modan_usd_viewer import panels, picking, plots, script, span_layers
+from modan_usd_viewer import edit_panels, panels, picking, plots, script, span_layers
 from modan_usd_viewer.jobs import JobRunner, MotionOutcome, apply_outcome, interpolate_job, optimize_job
-from modan_usd_viewer.state import Document, PoseDrag, ViewerState, advance_time, point_on_view_plane
+from modan_usd_viewer.state import Document, PinPriority, PoseDrag, ViewerState, advance_time, point_on_view_plane
 from modan_usd_viewer.viewport import EditableScene, Viewport, local_transforms_of_q, skeleton_of
 
 SIDE_WIDTH = 330
@@ -76,6 +76,12 @@ class App:
         self.plot_cache: Any = None
         self.widget_rects: dict[str, tuple[float, float, float, float]] = {}
         self._last_autosave = time.monotonic()
+        self.stage_pin_names: dict[str, str] = {}  # link -> ModanPin prim name, for the stage's own pins
+        for pin in doc.posing_pins():
+            if pin.link not in self.stage_pin_names:
+                self.stage_pin_names[pin.link] = pin.name
+                self.state.pins.add(pin.link)
+                self.state.pin_priorities[pin.link] = PinPriority(pin.level, pin.importance)
         self._build_scene()
 
     # ------------------------------------------------------------------ scene
@@ -148,7 +154,7 @@ class App:
             s.playing = False
             s.time = rec.snap(s.time)
         q0 = self.doc.current_q(s.time)
-        self.drag = PoseDrag(self.doc.kin, q0, link, s.pins)
+        self.drag = PoseDrag(self.doc.kin, q0, link, s.pins, priorities=s.pin_priorities)
         w, h = self.viewport.size
         self.grab_m = point_on_view_plane(camera, w, h, x, y, self.drag.start_m)
         self.live_q = q0
@@ -245,6 +251,25 @@ class App:
         self._refresh()
         self.state.status = (f"kept {kept} span(s) in the layer" + (f", dropped {dropped} muted/undone" if dropped
                                                                     else "")) if kept or dropped else "no spans"
+
+    def set_pin_priority(self, link: str, level: object, importance: object) -> bool:
+        """Set a pinned link's level and importance for the drag IK (a stage pin's also into the layer)."""
+        from modan_usd.usd.pin_edit import check_priority
+
+        try:
+            if link not in self.state.pins:
+                raise ModanError(f"'{link}' is not pinned; pinned: {', '.join(sorted(self.state.pins)) or 'none'}")
+            lvl, imp = check_priority(level, importance)
+            name = self.stage_pin_names.get(link)
+            if name is not None:
+                self.doc.set_pin_priority(name, lvl, imp)
+        except ModanError as exc:
+            self.state.status = f"refused: {exc}"
+            return False
+        self.state.pin_priorities[link] = PinPriority(lvl, imp)
+        where = f" (pin {name} in the layer)" if name is not None else ""
+        self.state.status = f"pin {link}: level {lvl}, importance {imp:g}{where}"
+        return True
 
     def set_attribute(self, link: str, attr: str, value: Any) -> bool:
         """Write a link attribute into the edit layer (a refused value is said in the status line)."""
@@ -432,7 +457,7 @@ class App:
         if imgui.collapsing_header("Recording", imgui.TreeNodeFlags_.default_open):
             panels.recording_panel(self)
         if imgui.collapsing_header("Pins", imgui.TreeNodeFlags_.default_open):
-            panels.pins_panel(self)
+            edit_panels.pins_panel(self)
         if imgui.collapsing_header("Attributes", imgui.TreeNodeFlags_.default_open):
             panels.attribute_panel(self)
         if imgui.collapsing_header("Motion", imgui.TreeNodeFlags_.default_open):

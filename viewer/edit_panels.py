@@ -1,4 +1,4 @@
-"""Panels for editing what was recorded and pinned: the span list (mute, keep), pin levels and importances.
+"""Panels for editing what was recorded, keyed and pinned: spans (mute, keep), key moves, pin priorities.
 
 Plain functions over the :class:`~modan_usd_viewer.app.App`, like
 :mod:`modan_usd_viewer.panels`; they draw ImGui widgets and call the app's
@@ -11,6 +11,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from imgui_bundle import imgui
+
+from modan_usd_viewer.drag import PinPriority
 
 if TYPE_CHECKING:
     from modan_usd_viewer.app import App
@@ -65,3 +67,58 @@ def move_key_buttons(app: App, on_key: bool) -> None:
     imgui.same_line()
     if imgui.small_button("x##grab"):
         app.key_grab = None
+
+
+def pins_panel(app: App) -> None:
+    """The pinned links, each with an unpin button, its priority level and importance (for the drag IK).
+
+    A level or importance is applied when its field is left or Enter is pressed (the level's +/- at once);
+    a stage pin's (``ModanPin`` prim) goes into the layer.
+    """
+    state = app.state
+    if not state.pins:
+        imgui.text_disabled("no pins: P pins the hovered/selected link")
+        return
+    flags = imgui.TableFlags_.sizing_fixed_fit
+    if not imgui.begin_table("pins", 4, flags):
+        return
+    imgui.table_setup_column("x", imgui.TableColumnFlags_.width_fixed, 18)
+    imgui.table_setup_column("link", imgui.TableColumnFlags_.width_stretch)
+    imgui.table_setup_column("level", imgui.TableColumnFlags_.width_fixed, 78)
+    imgui.table_setup_column("importance", imgui.TableColumnFlags_.width_fixed, 64)
+    for name in sorted(state.pins):
+        prio = state.pin_priorities.get(name, PinPriority())
+        imgui.table_next_row()
+        imgui.table_next_column()
+        if imgui.small_button(f"x##{name}"):
+            state.toggle_pin(name)
+        imgui.table_next_column()
+        imgui.text(name + (" (stage)" if name in app.stage_pin_names else ""))
+        imgui.table_next_column()
+        imgui.set_next_item_width(-1)
+        changed, level = imgui.input_int(f"##level{name}", prio.level, 1, 1)
+        _remember(app, f"pin_level:{name}")
+        if imgui.is_item_hovered():
+            imgui.set_tooltip("priority level: 0 holds as hard as the drag, higher levels give way")
+        if changed and level != prio.level:
+            app.set_pin_priority(name, level, prio.importance)
+        imgui.table_next_column()
+        imgui.set_next_item_width(-1)
+        key = ("pin", name)
+        pending = app.attr_pending.get(key)
+        changed, importance = imgui.input_float(
+            f"##imp{name}",
+            float(pending if pending is not None else prio.importance),
+            0.0,
+            0.0,
+            "%.3g",
+            imgui.InputTextFlags_.auto_select_all,
+        )
+        _remember(app, f"pin_importance:{name}")
+        if imgui.is_item_hovered():
+            imgui.set_tooltip("importance: weight among the conditions of its level")
+        if changed:
+            app.attr_pending[key] = importance
+        if imgui.is_item_deactivated_after_edit() and key in app.attr_pending:
+            app.set_pin_priority(name, prio.level, app.attr_pending.pop(key))
+    imgui.end_table()

@@ -264,17 +264,6 @@ def recording_panel(app: App) -> None:
         app.frame_all()
 
 
-def pins_panel(app: App) -> None:
-    """Pinned links, each with an unpin button."""
-    if not app.state.pins:
-        imgui.text_disabled("no pins: P pins the hovered/selected link")
-    for name in sorted(app.state.pins):
-        if imgui.small_button(f"x##{name}"):
-            app.state.toggle_pin(name)
-        imgui.same_line()
-        imgui.text(name)
-
-
 def attribute_panel(app: App) -> None:
     """The selected link's MODAN attributes, editable with units; each value's source; Revert per value.
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 
 from modan_usd.errors import ModanError
 from modan_usd_viewer.camera import UP_VECTORS, Camera, frame_bounds, look_at, perspective_window, view_projection
+from modan_usd_viewer.drag import PinPriority, PoseDrag  # noqa: F401  (PoseDrag re-exported: the state's API)
 from modan_usd_viewer.recording import RecordingSession, nearest_frame_index
 
 # --------------------------------------------------------------------------- camera
@@ -162,6 +162,7 @@ class ViewerState:
         selection: Selected link name, or None.
         hover: Link under the mouse, or None.
         pins: Pinned link names.
+        pin_priorities: Level and importance of pinned links (absent: level 0, importance 1).
         recording: Record on (drags while playing become time samples).
         camera: The viewport camera.
         status: One line shown in the status bar.
@@ -178,6 +179,7 @@ class ViewerState:
     selection: str | None = None
     hover: str | None = None
     pins: set[str] = field(default_factory=set)
+    pin_priorities: dict[str, PinPriority] = field(default_factory=dict)
     recording: bool = False
     camera: OrbitCamera = field(default_factory=OrbitCamera)
     status: str = ""
@@ -314,6 +316,31 @@ class Document:
         Q = np.stack([self.recording.q_at(t) for t in times])
         write_poses(self.edit_stage, self.kin, times, Q)
         self.dirty = True
+
+    # ------------------------------------------------------------------ pins
+
+    def posing_pins(self) -> list[Any]:
+        """The stage's posing pins (``ModanPin`` prims of kind ``pin``); empty without a character or readable pins."""
+        from modan_usd.usd.pin_edit import posing_pins
+
+        if self.kin is None:
+            return []
+        try:
+            return posing_pins(self.edit_stage)
+        except ModanError:
+            return []
+
+    def set_pin_priority(self, pin_name: str, level: object, importance: object) -> tuple[int, float]:
+        """Author a stage pin's level and importance into the edit layer.
+
+        Raises:
+            InputError: A bad value or an unknown pin (nothing written).
+        """
+        from modan_usd.usd.pin_edit import set_pin_priority
+
+        out = set_pin_priority(self.edit_stage, pin_name, level, importance)
+        self.dirty = True
+        return out
 
     # ------------------------------------------------------------------ link attributes
 
@@ -461,64 +488,3 @@ class Document:
         path = span_layers.save(self, self.layer_path)
         self.dirty = False
         return path
-
-
-# --------------------------------------------------------------------------- drag to IK
-
-
-class PoseDrag:
-    """A mouse drag of one link, solved by the IK on every move, pinned links held.
-
-    Still frame: a warm-started :class:`~modan_usd.solvers.ik.DragSession`
-    from ``q0`` (pins stay where they are in ``q0``). Recording: call
-    :meth:`solve_over` with each played frame's base pose instead; pins then
-    hold their places in that pose and a :class:`~modan_usd.solvers.ik.Posture`
-    pulls the other joints towards it, so the body follows the base motion.
-
-    Args:
-        kin: The kinematic model.
-        q0: (nq,) pose at the start of the drag.
-        link: The dragged link.
-        pins: Pinned links (the dragged link itself is left free).
-        options: IK options (default: at most 20 iterations per move).
-    """
-
-    def __init__(self, kin: Any, q0: np.ndarray, link: str, pins: Iterable[str], options: Any = None) -> None:
-        from modan_usd.character.pinocchio_model import link_placements
-        from modan_usd.solvers.ik import Drag, DragSession, IkOptions, Pin
-
-        self.kin, self.link = kin, link
-        self.pins = tuple(p for p in pins if p != link)
-        self.options = options or IkOptions(max_iterations=20)
-        names = [lk.name for lk in kin.character.links]
-        self.index = names.index(link)
-        self._data = kin.create_data()  # one Pinocchio workspace for every placement query of the drag
-        self.start_m = link_placements(kin, q0, self._data)[self.index, :3, 3].copy()
-        self.session = DragSession(kin, q0, [*(Pin(p) for p in self.pins), Drag(link, p_world_target_m=self.start_m)],
-                                   self.options)
-        self.q = np.asarray(q0, dtype=float).copy()
-        self.report: Any = None
-
-    def move(self, p_world_target_m: np.ndarray) -> np.ndarray:
-        """Still frame: move the target and solve from the last pose; returns the new pose."""
-        self.q, self.report = self.session.move(np.asarray(p_world_target_m, dtype=float))
-        return self.q
-
-    def solve_over(self, q_base: np.ndarray, offset_m: np.ndarray) -> np.ndarray:
-        """Recording: the pose at a played frame, the link moved by ``offset_m`` from its base place.
-
-        Args:
-            q_base: (nq,) the base motion at this frame.
-            offset_m: (3,) where the mouse has moved the link relative to the grab, m.
-
-        Returns:
-            (nq,) the pose with the pins at their base places and the posture towards ``q_base``.
-        """
-        from modan_usd.character.pinocchio_model import link_placements
-        from modan_usd.solvers.ik import Drag, Pin, Posture, solve_ik
-
-        p_base = link_placements(self.kin, q_base, self._data)[self.index, :3, 3]
-        conditions = [*(Pin(p) for p in self.pins), Drag(self.link, p_world_target_m=p_base + offset_m),
-                      Posture(reference=np.asarray(q_base, dtype=float))]
-        self.q, self.report = solve_ik(self.kin, q_base, conditions, self.options)
-        return self.q

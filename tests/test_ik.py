@@ -343,9 +343,16 @@ def test_level_zero_residual_unchanged_by_a_conflicting_level_one(kin54, far):
     _, alone = solve_ik(kin54, q0, level0)
     _, both = solve_ik(kin54, q0, level0 + conflict)
     for i in range(3):
-        assert both.residuals[i].position_error_m <= alone.residuals[i].position_error_m + 1e-4
-        assert both.residuals[i].orientation_error_rad <= alone.residuals[i].orientation_error_rad + 1e-3
         assert both.residuals[i].met == alone.residuals[i].met
+    if far:
+        # level 0 is unreachable: its best compromise is a valley (the two feet and the hand trade their errors
+        # along it, and a longer run moves along it), so what the priority guarantees is the level's cost
+        assert not alone.converged
+        assert both.cost_per_level[0] <= alone.cost_per_level[0] * (1.0 + 1e-3)
+    else:
+        for i in range(3):
+            assert both.residuals[i].position_error_m <= alone.residuals[i].position_error_m + 1e-4
+            assert both.residuals[i].orientation_error_rad <= alone.residuals[i].orientation_error_rad + 1e-3
     assert any(not r.met for r in both.residuals[3:])
 
 

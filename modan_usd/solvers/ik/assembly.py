@@ -21,11 +21,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from modan_usd.solvers.ik import kernels
+from modan_usd.solvers.ik.kernels import placement_table
 from modan_usd.solvers.ik.tasks import FrameTask, Task
-
-# p -> vec([p]x): (3, 9) so that (P @ _SKEW).reshape(3 T, 3) stacks the cross-product matrices of T points.
-_SKEW = np.zeros((3, 9))
-_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = -1, 1, 1, -1, -1, 1
 
 
 def support_mask(model: pin.Model, joint_id: int) -> np.ndarray:
@@ -60,31 +58,59 @@ class LevelRows:
         self._J = np.zeros((max(n_rows, 1), model.nv))
         self._counts = [0] * len(self._others)
         self.rows = 0
-        # per frame task: views of the error buffer for its position and orientation rows
-        scratch = np.zeros(3)
-        self._views: list[tuple[FrameTask, np.ndarray, np.ndarray]] = []
-        for t in frames:
-            e_pos = self._e[3 * pos.index(t):3 * pos.index(t) + 3] if t.position else scratch
-            e_rot = self._e[n_pos + 3 * rot.index(t):n_pos + 3 * rot.index(t) + 3] if t.orientation else scratch
-            self._views.append((t, e_pos, e_rot))
-        self._pos_tasks = pos
-        self._n_pos = n_pos
-        self._src = np.array([0, 1, 2] * len(pos) + [3, 4, 5] * len(rot), dtype=int)
+        # the frame tasks' batched buffers (bound into the tasks) and the kernels' index arrays
+        nt = len(frames)
+        self._frames = frames
+        self._state = np.zeros((nt, 5))
+        self._target_p = np.zeros((nt, 3))
+        self._target_R = np.zeros((nt, 3, 3))
+        for k, t in enumerate(frames):
+            t.bind(self._state[k], self._target_p[k], self._target_R[k])
+        self._joint = np.array([t.joint_id for t in frames], dtype=np.intp)
+        self._p_joint = np.array([t._p_joint for t in frames]).reshape(nt, 3)
+        self._R_jf = np.array([t._R_joint_frame for t in frames]).reshape(nt, 3, 3)
+        self._pos_row = np.array([3 * pos.index(t) if t.position else -1 for t in frames], dtype=np.intp)
+        self._rot_row = np.array([n_pos + 3 * rot.index(t) if t.orientation else -1 for t in frames], dtype=np.intp)
+        self._s_pos = np.array([t.scale_position for t in frames])
+        self._s_rot = np.array([t.scale_orientation for t in frames])
+        self._pos_task = np.array([frames.index(t) for t in pos], dtype=np.intp)
+        self._src = np.array([0, 1, 2] * len(pos) + [3, 4, 5] * len(rot), dtype=np.intp)
         scale = [support_mask(model, t.joint_id) * winv_sqrt * t.scale_position for t in pos for _ in range(3)]
         scale += [support_mask(model, t.joint_id) * winv_sqrt * t.scale_orientation for t in rot for _ in range(3)]
         self._scale = np.array(scale).reshape(nf, model.nv)
-        self._joint_jacobians: tuple = (None, None, None)
+        self._A_f = np.zeros((nf, model.nv))
+        self._max_errors = (0.0, 0.0)
+        self._workspace: tuple = (None, None, None)  # (data, placement table, data.J), kept per workspace
+
+    def _tables(self, model: pin.Model, data: pin.Data) -> tuple:
+        ws = self._workspace
+        if ws[0] is not data:  # data.J and the placement table are views of the workspace
+            ws = self._workspace = (data, placement_table(model, data), data.J)
+        return ws
+
+    def _frame_rows(self, model: pin.Model, data: pin.Data) -> float:
+        """The frame tasks' rows; returns their squared norm."""
+        max_p, max_r, sq = kernels.frame_rows(
+            self._tables(model, data)[1], self._joint, self._p_joint, self._R_jf, self._target_p, self._target_R,
+            self._pos_row, self._rot_row, self._s_pos, self._s_rot, self._e, self._state)
+        self._max_errors = (max_p, max_r)
+        return sq
+
+    def max_errors(self) -> tuple[float, float]:
+        """Largest position (m) and orientation (rad) residual of the level's frame tasks after :meth:`update`."""
+        return self._max_errors
 
     def update(self, model: pin.Model, data: pin.Data, q: np.ndarray) -> float:
-        """Write every task's error rows (after ``pin.computeJointJacobians``); return half their squared norm."""
-        for task, e_pos, e_rot in self._views:
-            task.update_split(data, e_pos, e_rot)
+        """Write every task's error rows (after forward kinematics); return half their squared norm."""
+        sq = self._frame_rows(model, data) if self._frames else 0.0
+        if not self._others:
+            self.rows = self._nf
+            return 0.5 * sq
         row = self._nf
-        if self._others:
-            e = self._e
-            for j, task in enumerate(self._others):
-                self._counts[j] = n = task.update(model, data, q, e[row:])
-                row += n
+        e = self._e
+        for j, task in enumerate(self._others):
+            self._counts[j] = n = task.update(model, data, q, e[row:])
+            row += n
         self.rows = row
         if not row:
             return 0.0
@@ -96,12 +122,13 @@ class LevelRows:
 
         Returns ``None`` when the task is not a frame task of this level (then use :meth:`update`).
         """
-        for t, e_pos, e_rot in self._views:
-            if t is task:
-                t.update_split(data, e_pos, e_rot)
-                e = self._e[:self.rows]
-                return 0.5 * float(e.dot(e)) if self.rows else 0.0
-        return None
+        if task not in self._frames:
+            return None
+        sq = self._frame_rows(model, data)
+        if not self._others:
+            return 0.5 * sq
+        e = self._e[:self.rows]
+        return 0.5 * float(e.dot(e)) if self.rows else 0.0
 
     def error(self) -> np.ndarray:
         """The scaled error rows written by the last :meth:`update` (a view)."""
@@ -113,14 +140,9 @@ class LevelRows:
             return None
         nf = self._nf
         if nf:
-            J_joints = self._joint_jacobians
-            if J_joints[0] is not data:  # data.J is a view of the workspace: kept per workspace
-                J_joints = self._joint_jacobians = (data, data.J, data.J[3:])
-            A_f = J_joints[1].take(self._src, axis=0)
-            if self._n_pos:
-                P = np.array([t.p_world_m for t in self._pos_tasks])
-                A_f[:self._n_pos] -= P.dot(_SKEW).reshape(-1, 3).dot(J_joints[2])
-            A_f *= self._scale
+            A_f = self._A_f if self._others else np.empty((nf, model.nv))
+            kernels.frame_jacobian(self._tables(model, data)[2], self._src, self._state, self._pos_task, self._scale,
+                                   A_f)
             if not self._others:
                 return A_f, self._e[:nf]
             self._J[:nf] = A_f

@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.solvers.ik.kernels import count_outside
 
 
 def rotvec_jacobian(rotvec: np.ndarray) -> np.ndarray:
@@ -102,9 +103,9 @@ class JointLimits:
             ``(q_inside, c_inside, changed)``.
         """
         c = self.coordinates(q) if c is None else c
-        clipped = np.minimum(np.maximum(c, self.low), self.high)
-        if not (clipped != c).any():
+        if not count_outside(c, self.low, self.high):
             return q, c, False
+        clipped = np.minimum(np.maximum(c, self.low), self.high)
         v = pin.difference(self.model, self.q_rest, q)
         v[self.v_index] = clipped
         q_inside = np.array(q, dtype=float)

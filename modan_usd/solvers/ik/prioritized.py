@@ -31,8 +31,9 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
+from modan_usd.solvers.ik import kernels
 from modan_usd.solvers.ik.limits import JointLimits
-from modan_usd.solvers.ik.sr_inverse import DlsSolver, project_out
+from modan_usd.solvers.ik.sr_inverse import DlsSolver, project_out, start_vector
 
 # Coordinates further than this outside their range (rad) are clamped.
 LIMIT_SLACK = 1e-10
@@ -80,6 +81,10 @@ class PrioritizedStep:
         self._chord: tuple | None = None
         self._winv_list = winv_sqrt.tolist()
         self._fix_layout: tuple | None = None
+        # the single-level kernel's buffers per row count, and the fixed-column arrays of an empty clamp set
+        self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._no_clamps = (np.zeros(0, dtype=np.intp), np.ones(self.nv), np.zeros(0), np.zeros(0, dtype=np.intp),
+                           np.zeros((0, 3, 3)), [])
         self.last_trial: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         if limits is not None:
             self._low_tol = limits.low + 1e-9
@@ -96,9 +101,9 @@ class PrioritizedStep:
 
     def _new_violations(self, c_trial: np.ndarray, taken: dict, mine: dict) -> list[int]:
         """Coordinates beyond their range by more than the slack and not clamped yet."""
-        out = (c_trial < self._lo) | (c_trial > self._hi)
-        if not out.any():
+        if not kernels.count_outside(c_trial, self._lo, self._hi):
             return []
+        out = (c_trial < self._lo) | (c_trial > self._hi)
         return [i for i in out.nonzero()[0].tolist() if i not in taken and i not in mine]
 
     def _bound(self, i: int, c_trial: np.ndarray) -> float:
@@ -117,35 +122,40 @@ class PrioritizedStep:
 
     def _single_level(self, q: np.ndarray, c: np.ndarray, k: int, mat: tuple[np.ndarray, np.ndarray], mu: float,
                       warm: Clamps) -> StepResult:
-        """Fast path for one level: clamps as fixed columns."""
+        """Fast path for one level: clamps as fixed columns, each solve one compiled call."""
         A, e = mat
         level = self.level_numbers[k]
         dls = self.dls[k]
         mine = {i: b for i, (b, lvl) in warm.items() if lvl == level}
         if not warm:
             mine = self._guess_clamps(c)
+        m = A.shape[0]
+        buffers = self._buffers.get(m)
+        if buffers is None:
+            buffers = self._buffers[m] = (np.zeros((m, self.nv)), np.zeros((m, m)), np.zeros((m, m)))
+        A2, G, L = buffers
+        x = dls._warm
+        x = np.array(start_vector(m)) if x is None or x.shape[0] != m else x.copy()
         released: set[int] = set()
+        fixed = self._no_clamps
         for _ in range(self._max_rounds):
-            fixed = None
-            if mine:
-                fixed = self._fix_columns(A, e, c, mine)
-                A2, e2, y_fix, cols, Af, sph, sides = fixed
-                y = dls.solve(A2, e2, mu)[0]
-                y[cols] = y_fix
-                for S, Jr in sph:
-                    y[S] = Jr.dot(y[S])
-            else:
-                y = dls.solve(A, e, mu)[0]
+            fixed = self._fixed_columns(c, mine) if mine else self._no_clamps
+            cols, keep, y_fix, sph_first, sph_Jr, sides = fixed
+            y = np.empty(self.nv)
+            g = np.empty(cols.shape[0])
+            lam2, sigma, ok = kernels.solve_single(A, e, mu, x, dls.threshold, dls.max_damping, keep, cols, y_fix,
+                                                   sph_first, sph_Jr, A2, G, L, y, g)
+            dls.last_lambda2, dls.last_sigma_min = lam2, sigma
+            dls._warm = x if ok else None
+            if not ok:
+                x = np.array(start_vector(m))
             q_trial, c_trial = self._trial(q, y)
             new = self._new_violations(c_trial, {}, mine)  # type: ignore[arg-type]
             if new:
                 for i in new:
                     mine[i] = self._bound(i, c_trial)  # type: ignore[arg-type]
                 continue
-            if fixed is not None:
-                g = Af.T.dot(A.dot(y) - e)
-                if dls.last_lambda2 > 0.0:
-                    g += dls.last_lambda2 * y_fix
+            if cols.shape[0]:
                 free = [i for i, side, gi in zip(mine, sides, g.tolist(), strict=True)
                         if side * gi > RELEASE_TOLERANCE and i not in released]
                 if free:
@@ -154,7 +164,7 @@ class PrioritizedStep:
                         released.add(i)
                     continue
             break
-        self._chord = (k, A if fixed is None else fixed[0], None if fixed is None else (fixed[3], fixed[5]))
+        self._chord = (k, m, fixed)
         return StepResult(q_trial, c_trial, y, {i: (b, level) for i, b in mine.items()}, dls.last_lambda2, [y])
 
     @property
@@ -177,15 +187,12 @@ class PrioritizedStep:
         """
         if self._chord is None:
             return None
-        k, A2, fixed = self._chord
-        if e_new.shape[0] != A2.shape[0]:
+        _, m, (cols, _, _, sph_first, sph_Jr, _) = self._chord
+        if e_new.shape[0] != m:
             return None
-        delta = self.dls[k].resolve(A2, e_new)
-        if fixed is not None:
-            cols, sph = fixed
-            delta[cols] = 0.0
-            for S, Jr in sph:
-                delta[S] = Jr.dot(delta[S])
+        A2, _, L = self._buffers[m]
+        delta = np.empty(self.nv)
+        kernels.chord_single(A2, L, m, e_new, cols, sph_first, sph_Jr, delta)
         return delta
 
     def _guess_clamps(self, c: np.ndarray) -> dict[int, float]:
@@ -203,38 +210,28 @@ class PrioritizedStep:
         low_list, high_list, low_flags = limits.low_list, limits.high_list, at_low.tolist()  # type: ignore[union-attr]
         return {i: (low_list[i] if low_flags[i] else high_list[i]) for i in at}
 
-    def _fix_columns(self, A: np.ndarray, e: np.ndarray, c: np.ndarray, mine: dict[int, float]) -> tuple:
-        """Fix the clamped coordinates' columns at their bounds.
+    def _fixed_columns(self, c: np.ndarray, mine: dict[int, float]) -> tuple:
+        """The clamped coordinates as fixed columns, for :func:`~modan_usd.solvers.ik.kernels.solve_single`.
 
         Returns:
-            ``(A2, e2, y_fix, cols, Af, sph, sides)``: the reduced Jacobian and
-            error, the fixed weighted steps and their columns, the fixed columns
-            of the transformed Jacobian (for the multipliers), the spherical
-            joints expressed in rotation-vector increments ``(columns, Jr)``, and
-            +1 / -1 for an upper / lower bound per clamp.
+            ``(cols, keep, y_fix, sph_first, sph_Jr, sides)``: the fixed columns, the (nv,) 0/1 mask of the
+            free ones, the fixed weighted steps (``(bound - c_i) / w_i``, in rotation-vector increments for a
+            spherical joint), the first column and right Jacobian ``Jr(c)`` of every spherical joint with a
+            clamped component (its columns are expressed in ``du``, ``omega = Jr du``), and +1 / -1 for an upper /
+            lower bound per clamp.
         """
         key = tuple(mine.items())
         layout = self._fix_layout
         if layout is None or layout[0] != key:  # the clamp set changed: its static layout, made once
             layout = self._fix_layout = (key, *self._clamp_layout(mine))
-        _, cols_array, clamped, bounds, weights, sides, spheres, keep = layout
-        c_list = c.tolist()
-        steps = [(b - c_list[i]) / w if w > 0.0 else 0.0 for i, b, w in zip(clamped, bounds, weights, strict=True)]
-        sph: list[tuple[slice, np.ndarray]] = []
-        A2 = A
-        if spheres:
-            A2 = A.copy()
-            for S, start in spheres:
-                Jr = pin.Jexp3(c[start:start + 3])
-                A2[:, S] = A[:, S].dot(Jr)
-                sph.append((S, Jr))
-        y_fix = np.array(steps)
-        Af = A2.take(cols_array, axis=1)
-        e2 = e - Af.dot(y_fix)
-        return A2 * keep, e2, y_fix, cols_array, Af, sph, sides
+        _, cols, clamped, bounds, weights, sides, sph_first, sph_coord, keep = layout
+        y_fix = np.empty(cols.shape[0])
+        sph_Jr = np.empty((sph_first.shape[0], 3, 3))
+        kernels.fixed_steps(c, clamped, bounds, weights, sph_coord, y_fix, sph_Jr)
+        return cols, keep, y_fix, sph_first, sph_Jr, sides
 
     def _clamp_layout(self, mine: dict[int, float]) -> tuple:
-        """The parts of :meth:`_fix_columns` that depend only on the clamp set (indices and bounds)."""
+        """The parts of :meth:`_fixed_columns` that depend only on the clamp set (indices and bounds)."""
         limits = self.limits
         first_list, size_list, v_list, high = limits.first_list, limits.size_list, limits.v_list, limits.high_list
         winv = self._winv_list
@@ -256,7 +253,9 @@ class PrioritizedStep:
             sides.append(1.0 if bound >= high[i] else -1.0)
         keep = np.ones(self.nv)
         keep[cols] = 0.0
-        return np.array(cols, dtype=np.intp), list(mine), list(mine.values()), weights, sides, spheres, keep
+        return (np.array(cols, dtype=np.intp), np.array(list(mine), dtype=np.intp), np.array(list(mine.values())),
+                np.array(weights), sides, np.array([S.start for S, _ in spheres], dtype=np.intp),
+                np.array([start for _, start in spheres], dtype=np.intp), keep)
 
     def _levels(self, q: np.ndarray, c: np.ndarray | None, active: list[int],
                 mats: list[tuple[np.ndarray, np.ndarray] | None], mu: float, warm: Clamps) -> StepResult:

@@ -34,13 +34,14 @@ import numpy as np
 import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.solvers.ik import kernels
 from modan_usd.solvers.ik.assembly import LevelRows
 from modan_usd.solvers.ik.conditions import Condition
 from modan_usd.solvers.ik.options import IkOptions
 from modan_usd.solvers.ik.prioritized import Clamps, PrioritizedStep
 from modan_usd.solvers.ik.problem import Problem, return_data
 from modan_usd.solvers.ik.report import IkReport, IkStatus, IterationRecord
-from modan_usd.solvers.ik.tasks import ComTask
+from modan_usd.solvers.ik.tasks import ComTask, FrameTask
 
 # Iterations of each final polish of a higher level (see IkSolver.run), as a share of max_iterations.
 POLISH_SHARE = 0.5
@@ -76,6 +77,10 @@ class IkSolver:
         # hard (toleranced) tasks and whether a soft one (posture) is present, in the first n levels
         self._hard = [[t for level in problem.levels[:n] for t in level if t.hard]
                       for n in range(len(problem.levels) + 1)]
+        # the same test in batches: the levels' frame tasks (their largest residuals), then the other hard tasks
+        self._hard_levels = [[rows for rows, level in zip(self.levels[:n], problem.levels, strict=False)
+                              if any(isinstance(t, FrameTask) for t in level)] for n in range(len(self.levels) + 1)]
+        self._hard_others = [[t for t in hard if not isinstance(t, FrameTask)] for hard in self._hard]
         self._soft_in = [any(not t.hard for level in problem.levels[:n] for t in level)
                          for n in range(len(problem.levels) + 1)]
         tol2 = (0.1 * opts.position_tolerance_m) ** 2
@@ -154,7 +159,11 @@ class IkSolver:
 
     def _hard_met(self, n_active: int) -> bool:
         tp, tr = self._tol_p, self._tol_r
-        for t in self._hard[n_active]:
+        for level in self._hard_levels[n_active]:
+            err_p, err_r = level.max_errors()
+            if err_p > tp or err_r > tr:
+                return False
+        for t in self._hard_others[n_active]:
             if t.err_pos_m > tp or t.err_rot_rad > tr:
                 return False
         return True
@@ -318,9 +327,7 @@ class IkSolver:
         weight = 1.0
         for m in mats:
             if m is not None:
-                A, e = m
-                Ay = A.dot(y)
-                out += weight * (float(e.dot(Ay)) - 0.5 * float(Ay.dot(Ay)))
+                out += weight * kernels.predicted_decrease(m[0], m[1], y)
             weight *= PRIORITY_WEIGHT
         return out
 

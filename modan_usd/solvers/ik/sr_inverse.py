@@ -49,7 +49,8 @@ GRAM_REGULARIZATION = 1e-12
 
 
 @functools.lru_cache(maxsize=64)
-def _start_vector(m: int) -> np.ndarray:
+def start_vector(m: int) -> np.ndarray:
+    """The (read-only, cached) unit vector ``1 / sqrt(m)`` that starts the ``sigma_min`` inverse iteration."""
     x = np.full(m, 1.0 / math.sqrt(m))
     x.setflags(write=False)
     return x
@@ -110,7 +111,7 @@ class DlsSolver:
         m = chol.shape[0]
         x = self._warm
         if x is None or x.shape[0] != m:
-            x = _start_vector(m)
+            x = start_vector(m)
         x = lapack.dpotrs(chol, x, 1)[0]
         norm = math.sqrt(x.dot(x))
         if not norm > 0.0 or not math.isfinite(norm):

@@ -56,24 +56,56 @@ class FrameTask:
         self._frame_is_joint = bool(jMf.isIdentity(0.0))
         self._p_joint = np.array(jMf.act(self.point_m))
         self._at_origin = not self._p_joint.any()
-        self.p_world_target_m = np.array(p_world_target_m, dtype=float)
-        self.R_world_target = np.array(R_world_target, dtype=float)
+        # residuals and world point (err_pos_m, err_rot_rad, p_world (3)) and the targets: own arrays until a
+        # level binds them to rows of its batched buffers (see bind)
+        self._state = np.zeros(5)
+        self._target_p = np.array(p_world_target_m, dtype=float)
+        self._target_R = np.array(R_world_target, dtype=float)
         self.max_rows = 3 * (self.position + self.orientation)
         self.scale_position = self._s_pos = math.sqrt(self.importance)
         self.scale_orientation = self._s_rot = math.sqrt(self.importance) * float(rotation_length_m)
-        self.p_world_m = np.zeros(3)
-        self.err_pos_m = 0.0
-        self.err_rot_rad = 0.0
-        self._arm = np.zeros(3)
         # (workspace, views of its oMi[joint] translation and rotation), see update_split
         self._views: tuple = (None, None, None, None)
+
+    # -- state: views of the level's batched buffers once bound --------------------------------------------------
+    @property
+    def err_pos_m(self) -> float:
+        """Position residual after the last update, m."""
+        return float(self._state[0])
+
+    @property
+    def err_rot_rad(self) -> float:
+        """Orientation residual after the last update, rad."""
+        return float(self._state[1])
+
+    @property
+    def p_world_m(self) -> np.ndarray:
+        """(3,) world position of the point after the last update, m (a view)."""
+        return self._state[2:5]
+
+    @property
+    def p_world_target_m(self) -> np.ndarray:
+        """(3,) position target of the point, m (a view; move it with :meth:`set_target`)."""
+        return self._target_p
+
+    @property
+    def R_world_target(self) -> np.ndarray:
+        """(3, 3) orientation target (a view; move it with :meth:`set_target`)."""
+        return self._target_R
+
+    def bind(self, state: np.ndarray, target_p: np.ndarray, target_R: np.ndarray) -> None:
+        """Keep the residuals and targets in rows of a level's buffers (5,), (3,), (3, 3), copying them in."""
+        state[:] = self._state
+        target_p[:] = self._target_p
+        target_R[:] = self._target_R
+        self._state, self._target_p, self._target_R = state, target_p, target_R
 
     def set_target(self, p_world_target_m: np.ndarray | None = None, R_world_target: np.ndarray | None = None) -> None:
         """Move the target (a drag step)."""
         if p_world_target_m is not None:
-            self.p_world_target_m = np.array(p_world_target_m, dtype=float)
+            self._target_p[:] = p_world_target_m
         if R_world_target is not None:
-            self.R_world_target = np.array(R_world_target, dtype=float)
+            self._target_R[:] = R_world_target
 
     def placement(self, data: pin.Data) -> tuple[np.ndarray, np.ndarray]:
         """World position of the point (m) and world orientation of the link frame, after FK."""
@@ -108,29 +140,30 @@ class FrameTask:
             R = M.rotation
             views = self._views = (data, M.translation, R, R.T)
         _, t_world, R_joint, R_joint_T = views
+        state = self._state
         if self.position:
             if self._at_origin:
-                p = self.p_world_m = t_world
+                p = t_world
             else:
-                self._arm = R_joint.dot(self._p_joint)
-                p = self.p_world_m = t_world + self._arm
+                p = t_world + R_joint.dot(self._p_joint)
+            state[2:5] = p
             if self._s_pos == 1.0:
-                np.subtract(self.p_world_target_m, p, out=e_pos)
+                np.subtract(self._target_p, p, out=e_pos)
                 x, y, z = e_pos.tolist()
             else:
-                d = self.p_world_target_m - p
+                d = self._target_p - p
                 np.multiply(d, self._s_pos, out=e_pos)
                 x, y, z = d.tolist()
-            self.err_pos_m = math.sqrt(x * x + y * y + z * z)
+            state[0] = math.sqrt(x * x + y * y + z * z)
         if self.orientation:
             R_T = R_joint_T if self._frame_is_joint else R_joint.dot(self._R_joint_frame).T
-            w = pin.log3(self.R_world_target.dot(R_T))
+            w = pin.log3(self._target_R.dot(R_T))
             if self._s_rot == 1.0:
                 e_rot[:] = w
             else:
                 np.multiply(w, self._s_rot, out=e_rot)
             x, y, z = w.tolist()
-            self.err_rot_rad = math.sqrt(x * x + y * y + z * z)
+            state[1] = math.sqrt(x * x + y * y + z * z)
 
     def jacobian(self, model: pin.Model, data: pin.Data, q: np.ndarray, J_out: np.ndarray) -> None:
         """Write the scaled Jacobian rows (after :meth:`update` and ``pin.computeJointJacobians``)."""
@@ -140,7 +173,8 @@ class FrameTask:
             if self._at_origin:
                 np.multiply(J[:3], self._s_pos, out=J_out[:3])
             else:
-                np.multiply(J[:3] - skew(self._arm) @ J[3:], self._s_pos, out=J_out[:3])
+                arm = data.oMi[self.joint_id].rotation.dot(self._p_joint)
+                np.multiply(J[:3] - skew(arm) @ J[3:], self._s_pos, out=J_out[:3])
             row = 3
         if self.orientation:
             np.multiply(J[3:], self._s_rot, out=J_out[row:row + 3])

@@ -1,0 +1,382 @@
+r"""Compiled kernels of the posing solver's hot path (numba): frame-task rows, their Jacobian, one DLS step.
+
+A 30 cm drag takes two Gauss-Newton steps. In NumPy each step and each error
+evaluation is a few dozen calls on arrays of 3 to 18 x 54 entries, and their
+fixed cost (about 1 us each, about 200 per drag) was most of the time. These
+kernels do the same arithmetic as the NumPy code they replace (the reference
+implementations :meth:`FrameTask.update_split` and :meth:`DlsSolver.solve` stay for the
+other paths; the tests compare every kernel with Pinocchio or dense NumPy) in
+one call each:
+
+- :func:`frame_rows`: every frame task of a level: ``s_p (p_target - p)`` and
+  ``s_R log3(R_target R^T)`` with ``p = t_j + R_j p_joint``, ``R = R_j R_jf``;
+- :func:`frame_jacobian`: ``M (J_v - [p]x J_w)`` and ``M J_w`` rows, scaled;
+- :func:`solve_single`: the single-level damped least-squares step with the
+  clamped columns fixed (:mod:`~modan_usd.solvers.ik.prioritized`), the
+  ``sigma_min`` estimate and the clamps' multipliers;
+- :func:`chord_single`: the chord correction from the same factorization.
+
+The Cholesky factorization and the triangular solves are written out (m <=
+a few dozen rows): the kernels need the factorization's failure as a flag,
+not an exception, and the regularised retry in the same call.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+
+import numpy as np
+import pinocchio as pin
+from numba import njit
+
+GRAM_REGULARIZATION = 1e-12
+
+
+def _table_view(model: pin.Model, data: pin.Data) -> np.ndarray:
+    n = int(model.njoints)
+    address = data.oMi[0].rotation.__array_interface__["data"][0]
+    buffer = (ctypes.c_double * (12 * n)).from_address(address)
+    return np.frombuffer(buffer, dtype=float).reshape(n, 12)
+
+
+_layout_checked = False
+
+
+def _check_layout(model: pin.Model) -> None:
+    """Compare the view with Pinocchio's accessors on a scratch workspace at a random configuration (once)."""
+    global _layout_checked
+    data = pin.Data(model)
+    table = _table_view(model, data)
+    pin.forwardKinematics(model, data, pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq)))
+    for j in range(int(model.njoints)):
+        M = data.oMi[j]
+        if not (np.array_equal(table[j, :9], M.rotation.ravel(order="F"))
+                and np.array_equal(table[j, 9:], M.translation)):
+            raise RuntimeError("unexpected memory layout of pinocchio Data.oMi")
+    _layout_checked = True
+
+
+def placement_table(model: pin.Model, data: pin.Data) -> np.ndarray:
+    """(njoints, 12) view of ``data.oMi``: ``R`` column-major (9), then ``t`` (3), updated in place by FK.
+
+    The view shares the workspace's memory (keep ``data`` alive while using it); ``data`` is not touched.
+    The layout is checked once per process against Pinocchio's own accessors on a scratch workspace; a
+    different layout raises ``RuntimeError``.
+    """
+    if not _layout_checked:
+        _check_layout(model)
+    return _table_view(model, data)
+
+
+@njit(cache=True, nogil=True)
+def _log3(R: np.ndarray, out: np.ndarray) -> float:
+    """``out = log3(R)`` (rotation vector, rad); returns the angle. Accurate near 0 and near pi."""
+    vx = R[2, 1] - R[1, 2]
+    vy = R[0, 2] - R[2, 0]
+    vz = R[1, 0] - R[0, 1]
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    c = min(1.0, max(-1.0, c))
+    s2 = math.sqrt(vx * vx + vy * vy + vz * vz)  # 2 sin(theta)
+    theta = math.atan2(0.5 * s2, c)
+    if c > -0.99:
+        f = 0.5 + theta * theta / 12.0 if s2 < 1e-8 else theta / s2
+        out[0], out[1], out[2] = f * vx, f * vy, f * vz
+        return theta
+    # near pi: (R + R^T) / 2 = c I + (1 - c) n n^T; the largest diagonal entry gives the best-conditioned n_i
+    one_c = 1.0 - c
+    i = 0
+    if R[1, 1] > R[i, i]:
+        i = 1
+    if R[2, 2] > R[i, i]:
+        i = 2
+    ni = math.sqrt(max(0.0, (R[i, i] - c) / one_c))
+    n = np.empty(3)
+    for j in range(3):
+        n[j] = ni if j == i else 0.5 * (R[i, j] + R[j, i]) / (one_c * ni)
+    if n[0] * vx + n[1] * vy + n[2] * vz < 0.0:  # vee(R - R^T) = 2 sin(theta) n
+        theta_signed = -theta
+    else:
+        theta_signed = theta
+    out[0], out[1], out[2] = theta_signed * n[0], theta_signed * n[1], theta_signed * n[2]
+    return theta
+
+
+@njit(cache=True, nogil=True)
+def frame_rows(table: np.ndarray, joint: np.ndarray, p_joint: np.ndarray, R_jf: np.ndarray, target_p: np.ndarray,
+               target_R: np.ndarray, pos_row: np.ndarray, rot_row: np.ndarray, s_pos: np.ndarray, s_rot: np.ndarray,
+               e: np.ndarray, state: np.ndarray) -> tuple:
+    """Error rows of a level's frame tasks; ``state[t] = (err_pos_m, err_rot_rad, p_world (3))``.
+
+    ``pos_row[t]`` / ``rot_row[t]`` is the first row of task ``t``'s position / orientation block in ``e``
+    (-1: not held). Returns the largest position (m) and orientation (rad) residual and ``|e_frames|^2``.
+    """
+    max_p = 0.0
+    max_r = 0.0
+    sq = 0.0
+    R = np.empty((3, 3))
+    M = np.empty((3, 3))
+    w = np.empty(3)
+    for t in range(joint.shape[0]):
+        row = table[joint[t]]
+        for a in range(3):
+            for b in range(3):
+                R[a, b] = row[a + 3 * b]
+        px, py, pz = row[9], row[10], row[11]
+        for a in range(3):
+            px += R[0, a] * p_joint[t, a]
+            py += R[1, a] * p_joint[t, a]
+            pz += R[2, a] * p_joint[t, a]
+        state[t, 2], state[t, 3], state[t, 4] = px, py, pz
+        r = pos_row[t]
+        if r >= 0:
+            dx, dy, dz = target_p[t, 0] - px, target_p[t, 1] - py, target_p[t, 2] - pz
+            e[r], e[r + 1], e[r + 2] = s_pos[t] * dx, s_pos[t] * dy, s_pos[t] * dz
+            d2 = dx * dx + dy * dy + dz * dz
+            state[t, 0] = math.sqrt(d2)
+            max_p = max(max_p, state[t, 0])
+            sq += s_pos[t] * s_pos[t] * d2
+        r = rot_row[t]
+        if r >= 0:
+            # M = R_target (R_j R_jf)^T = R_target R_jf^T R_j^T
+            for a in range(3):
+                for b in range(3):
+                    acc = 0.0
+                    for k in range(3):
+                        rk = 0.0
+                        for m in range(3):
+                            rk += R[b, m] * R_jf[t, m, k]
+                        acc += target_R[t, a, k] * rk
+                    M[a, b] = acc
+            _log3(M, w)
+            e[r], e[r + 1], e[r + 2] = s_rot[t] * w[0], s_rot[t] * w[1], s_rot[t] * w[2]
+            w2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
+            state[t, 1] = math.sqrt(w2)
+            max_r = max(max_r, state[t, 1])
+            sq += s_rot[t] * s_rot[t] * w2
+    return max_p, max_r, sq
+
+
+@njit(cache=True, nogil=True)
+def frame_jacobian(J: np.ndarray, src: np.ndarray, state: np.ndarray, pos_task: np.ndarray, scale: np.ndarray,
+                   out: np.ndarray) -> None:
+    """Rows ``out[r] = scale[r] * (J[src[r]] - ([p]x J_w)[r])``, the first ``3 len(pos_task)`` being positions.
+
+    ``J`` is ``data.J`` (6, nv; spatial, world axes), ``p`` of position block ``t`` is ``state[pos_task[t], 2:5]``.
+    """
+    n_pos = pos_task.shape[0]
+    nv = J.shape[1]
+    for r in range(src.shape[0]):
+        s = src[r]
+        if r < 3 * n_pos:
+            t, a = pos_task[r // 3], r % 3
+            # ([p]x J_w)[a] = p_b J_w[c] - p_c J_w[b] for (a, b, c) cyclic
+            b, c = (a + 1) % 3, (a + 2) % 3
+            pb, pc = state[t, 2 + b], state[t, 2 + c]
+            for col in range(nv):
+                out[r, col] = scale[r, col] * (J[s, col] - (pb * J[3 + c, col] - pc * J[3 + b, col]))
+        else:
+            for col in range(nv):
+                out[r, col] = scale[r, col] * J[s, col]
+
+
+@njit(cache=True, nogil=True)
+def jexp3(r: np.ndarray, out: np.ndarray) -> None:
+    """``out = Jr(r)``, the right Jacobian of SO(3)'s exponential (``pin.Jexp3``).
+
+    ``Jr = I - (1 - cos t) / t^2 [r]x + (t - sin t) / t^3 [r]x^2``, by series below 1e-4 rad.
+    """
+    t2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2]
+    t = math.sqrt(t2)
+    if t < 1e-4:
+        a, b = 0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0
+    else:
+        a, b = (1.0 - math.cos(t)) / t2, (t - math.sin(t)) / (t2 * t)
+    x, y, z = r[0], r[1], r[2]
+    # [r]x and [r]x^2 = r r^T - t^2 I
+    K = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
+    rr = (x, y, z)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = (1.0 if i == j else 0.0) - a * K[i][j] + b * (rr[i] * rr[j] - (t2 if i == j else 0.0))
+
+
+@njit(cache=True, nogil=True)
+def fixed_steps(c: np.ndarray, clamped: np.ndarray, bounds: np.ndarray, weights: np.ndarray,
+                sph_coord: np.ndarray, y_fix: np.ndarray, sph_Jr: np.ndarray) -> None:
+    """Steps that put the clamped coordinates on their bounds, and the clamped spheres' ``Jr``.
+
+    ``y_fix[k] = (bound_k - c_i) / w_i`` (0 for a locked joint); ``sph_Jr[s] = Jr(c_S)`` for each clamped
+    spherical joint whose first limit coordinate is ``sph_coord[s]``.
+    """
+    for k in range(clamped.shape[0]):
+        w = weights[k]
+        y_fix[k] = (bounds[k] - c[clamped[k]]) / w if w > 0.0 else 0.0
+    for s in range(sph_coord.shape[0]):
+        f = sph_coord[s]
+        jexp3(c[f:f + 3], sph_Jr[s])
+
+
+@njit(cache=True, nogil=True)
+def predicted_decrease(A: np.ndarray, e: np.ndarray, y: np.ndarray) -> float:
+    """``e . (A y) - |A y|^2 / 2``: the decrease of ``|A y - e|^2 / 2`` that the linear model predicts."""
+    out = 0.0
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for col in range(A.shape[1]):
+            acc += A[i, col] * y[col]
+        out += e[i] * acc - 0.5 * acc * acc
+    return out
+
+
+@njit(cache=True, nogil=True)
+def count_outside(c: np.ndarray, low: np.ndarray, high: np.ndarray) -> int:
+    """Number of entries of ``c`` below ``low`` or above ``high``."""
+    n = 0
+    for i in range(c.shape[0]):
+        if c[i] < low[i] or c[i] > high[i]:
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _cholesky(G: np.ndarray, m: int, L: np.ndarray) -> bool:
+    for j in range(m):
+        s = G[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, m):
+            t = G[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _cho_solve(L: np.ndarray, m: int, b: np.ndarray, x: np.ndarray) -> None:
+    """``x = (L L^T)^-1 b`` (``x`` may be ``b``)."""
+    for i in range(m):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@njit(cache=True, nogil=True)
+def _to_omega(y: np.ndarray, sph_first: np.ndarray, sph_Jr: np.ndarray) -> None:
+    """Rotation-vector increments of the clamped spherical joints to angular velocity: ``y[S] = Jr y[S]``."""
+    for s in range(sph_first.shape[0]):
+        f = sph_first[s]
+        u0, u1, u2 = y[f], y[f + 1], y[f + 2]
+        for a in range(3):
+            y[f + a] = sph_Jr[s, a, 0] * u0 + sph_Jr[s, a, 1] * u1 + sph_Jr[s, a, 2] * u2
+
+
+@njit(cache=True, nogil=True)
+def solve_single(A: np.ndarray, e: np.ndarray, mu: float, warm: np.ndarray, threshold: float, max_damping: float,
+                 keep: np.ndarray, cols: np.ndarray, y_fix: np.ndarray, sph_first: np.ndarray, sph_Jr: np.ndarray,
+                 A2: np.ndarray, G: np.ndarray, L: np.ndarray, y: np.ndarray, g: np.ndarray) -> tuple:
+    """The single-level DLS step with clamped columns fixed; returns ``(lambda2, sigma_min, warm_ok)``.
+
+    ``A2`` gets ``A`` with the clamped spheres' columns in rotation-vector increments (``A[:, S] Jr``),
+    ``L`` the Cholesky factor the step used (of ``A2 K A2^T + lambda^2 I``, ``K`` = ``diag(keep)``), ``y``
+    the step (fixed columns at ``y_fix``, spheres back in angular velocity), ``g`` the clamps' gradients
+    ``Af^T (A y - e) + lambda^2 y_fix``. ``warm`` is the unit vector of the ``sigma_min`` inverse iteration
+    (updated in place).
+    """
+    m, nv = A.shape
+    for i in range(m):
+        for col in range(nv):
+            A2[i, col] = A[i, col]
+    for s in range(sph_first.shape[0]):
+        f = sph_first[s]
+        for i in range(m):
+            a0, a1, a2 = A[i, f], A[i, f + 1], A[i, f + 2]
+            for b in range(3):
+                A2[i, f + b] = a0 * sph_Jr[s, 0, b] + a1 * sph_Jr[s, 1, b] + a2 * sph_Jr[s, 2, b]
+    e2 = e.copy()
+    for i in range(m):
+        for k in range(cols.shape[0]):
+            e2[i] -= A2[i, cols[k]] * y_fix[k]
+    gmax = 0.0
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for col in range(nv):
+                acc += A2[i, col] * keep[col] * A2[j, col]
+            G[i, j] = acc
+            G[j, i] = acc
+            gmax = max(gmax, abs(acc))
+    if not _cholesky(G, m, L):
+        for i in range(m):
+            G[i, i] += GRAM_REGULARIZATION * (1.0 + gmax)
+        _cholesky(G, m, L)
+    # sigma_min: one inverse-iteration step from the last vector (an upper bound that tightens)
+    x = warm.copy()
+    _cho_solve(L, m, x, x)
+    norm = math.sqrt(np.dot(x, x))
+    warm_ok = norm > 0.0 and math.isfinite(norm)
+    sigma = 0.0
+    if warm_ok:
+        for i in range(m):
+            warm[i] = x[i] / norm
+        sigma = math.sqrt(1.0 / norm)
+    lam2 = 0.0
+    if sigma < threshold:
+        ratio = sigma / threshold
+        lam2 = min(max_damping * max_damping * (1.0 - ratio * ratio), np.dot(e2, e2))
+    lam2 += mu
+    if lam2 > 0.0:
+        for i in range(m):
+            G[i, i] += lam2
+        _cholesky(G, m, L)
+    z = np.empty(m)
+    _cho_solve(L, m, e2, z)
+    for col in range(nv):
+        acc = 0.0
+        for i in range(m):
+            acc += A2[i, col] * z[i]
+        y[col] = acc * keep[col]
+    for k in range(cols.shape[0]):
+        y[cols[k]] = y_fix[k]
+    _to_omega(y, sph_first, sph_Jr)
+    if cols.shape[0]:
+        r = np.empty(m)
+        for i in range(m):
+            acc = -e[i]
+            for col in range(nv):
+                acc += A[i, col] * y[col]
+            r[i] = acc
+        for k in range(cols.shape[0]):
+            acc = lam2 * y_fix[k]
+            for i in range(m):
+                acc += A2[i, cols[k]] * r[i]
+            g[k] = acc
+    return lam2, sigma, warm_ok
+
+
+@njit(cache=True, nogil=True)
+def chord_single(A2: np.ndarray, L: np.ndarray, m: int, e_new: np.ndarray, cols: np.ndarray, sph_first: np.ndarray,
+                 sph_Jr: np.ndarray, out: np.ndarray) -> None:
+    """``out = A2^T (L L^T)^-1 e_new`` with the fixed columns zeroed and the spheres back in angular velocity."""
+    z = np.empty(m)
+    _cho_solve(L, m, e_new, z)
+    nv = A2.shape[1]
+    for col in range(nv):
+        acc = 0.0
+        for i in range(m):
+            acc += A2[i, col] * z[i]
+        out[col] = acc
+    for k in range(cols.shape[0]):
+        out[cols[k]] = 0.0
+    _to_omega(out, sph_first, sph_Jr)

@@ -138,3 +138,59 @@ def test_keep_merges_into_the_recording_layer_and_drops_the_layers(walk, tmp_pat
     doc.save()
     np.testing.assert_allclose(_shown(doc, open_stage(layer)), shown, atol=1e-5)
     assert sha(walk) == before
+
+
+# ----------------------------------------------------------------- optimize after recording
+
+
+def test_optimize_after_recording_rewrites_the_span_window_only(walk, tmp_path):
+    from modan_usd_viewer.jobs import JobRunner
+    from modan_usd_viewer.span_optimize import PAD_FRAMES, apply_span_outcome, span_optimize_job
+
+    before = sha(walk)
+    doc = Document(walk, tmp_path / "opt.usda")
+    span = _record(doc, "RightHand", [8, 9, 10, 11], [0.0, 0.15, 0.1])
+    recorded = _shown(doc)
+    job = JobRunner().start("optimize span", span_optimize_job(doc, 0, max_iter=3))
+    assert job.wait(120) and job.ok, job.error
+    outcome = job.result
+    assert outcome.kind == "optimize_span" and outcome.span_index == 0 and outcome.metrics_after
+    assert list(outcome.time_codes) == list(range(8 - PAD_FRAMES, 11 + PAD_FRAMES + 1))
+    assert apply_span_outcome(doc, outcome)
+    shown = _shown(doc)
+    window = np.isin(doc.frames, outcome.time_codes)
+    np.testing.assert_allclose(shown[~window], recorded[~window], atol=1e-5)  # outside the window: as recorded
+    np.testing.assert_allclose(shown[window], outcome.Q, atol=1e-5)
+    assert np.abs(shown[window] - recorded[window]).max() > 1e-4  # the optimizer changed the window
+    assert sorted(span.poses) == list(outcome.time_codes)  # the span owns the optimized frames: mute hides them
+    span_layers.set_muted(doc, 0, True)
+    np.testing.assert_allclose(_shown(doc), doc.base_Q, atol=1e-5)
+    assert sha(walk) == before
+
+
+def test_a_failed_span_optimize_is_reported_and_changes_nothing(walk, tmp_path):
+    from modan_usd.errors import InputError
+    from modan_usd_viewer.app import App
+    from modan_usd_viewer.jobs import MotionOutcome
+    from modan_usd_viewer.span_optimize import apply_span_outcome, span_optimize_job
+
+    app = App(Document(walk, tmp_path / "fail.usda"))
+    span = _record(app.doc, "RightHand", [8, 9], [0.0, 0.1, 0.0])
+    shown = _shown(app.doc)
+
+    def fails(job):
+        raise InputError("the contacts cannot hold frame 9")
+
+    app.jobs.start("optimize span", fails).wait(5)
+    app.poll_jobs()
+    assert app.job_report == "optimize span failed: the contacts cannot hold frame 9 (the motion is unchanged)"
+    diverged = MotionOutcome(
+        "optimize_span", np.array([8.0, 9.0]), np.zeros((2, app.doc.kin.nq)), "diverged", write=False, span_index=0
+    )
+    assert not apply_span_outcome(app.doc, diverged)
+    np.testing.assert_allclose(_shown(app.doc), shown, atol=1e-6)
+    assert sorted(span.poses) == [8.0, 9.0]
+    with pytest.raises(InputError):
+        span_optimize_job(app.doc, 4)
+    app.run_span_optimize(7)  # an unknown span: refused in the status line
+    assert "refused" in app.state.status and not app.jobs.busy

@@ -288,3 +288,30 @@ def test_a_stage_pin_level_and_importance_edited_in_the_pins_panel(tmp_path):
     saved = open_stage(layer)
     pin = {p.name: p for p in read_pins(saved, find_skel_root(saved))}["HandPin"]
     assert (pin.level, pin.importance) == (1, 2.5) and sha(path) == before
+
+
+def test_optimize_after_recording_runs_over_the_recorded_span(walk, tmp_path):
+    """The toggle on: a span recorded while playing is optimized in the background over the span and its margin."""
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    before = sha(walk)
+    doc = Document(walk)
+    changed = {}
+    for name, toggle in (("plain", []), ("optimized", [{"at": 1, "mouse_to_widget": "optimize_after"},
+                                                       {"at": 2, "press": 0}, {"at": 3, "release": 0}])):
+        layer = tmp_path / f"{name}.usda"
+        script = [*toggle, {"at": 4, "action": "record"}, {"at": 5, "mouse_to_link": "RightHand"},
+                  {"at": 6, "action": "play"}, {"at": 7, "press": 0},
+                  *({"at": 8 + k, "mouse_by": [2, -3]} for k in range(6)), {"at": 14, "release": 0},
+                  {"at": 15, "action": "play"}, {"at": 16, "action": "wait"}, {"at": 18, "action": "save"}]
+        (tmp_path / f"{name}.json").write_text(json.dumps(script))
+        result = view(walk, "--layer", layer, "--frames", 20, "--script", tmp_path / f"{name}.json", timeout=300)
+        assert result.returncode == 0, result.stderr
+        _, Q = read_motion(open_stage(layer), doc.kin, doc.frames)
+        changed[name] = np.flatnonzero(np.abs(Q - doc.base_Q).max(axis=1) > 1e-4)
+    plain, optimized = changed["plain"], changed["optimized"]
+    assert plain.size >= 3, plain
+    assert optimized.max() > plain.max() and optimized.max() <= plain.max() + 4, (plain, optimized)  # the margin
+    assert optimized.min() >= plain.min() - 4 and sha(walk) == before

@@ -71,6 +71,8 @@ class App:
         self.outcome: MotionOutcome | None = None
         self.job_report = ""
         self.optimize_iterations = 100
+        self.optimize_after_recording = False
+        self.span_optimize_iterations = 30
         self.keys = doc.key_times()
         self.key_grab: float | None = None
         self.plot_cache: Any = None
@@ -183,6 +185,7 @@ class App:
             if self.live_q is not None:
                 rec.add(self.state.time, self.live_q)
         span = rec.end()
+        recorded = self.recording_drag
         self.live_q, self.recording_drag = None, False
         if span is None:
             self.state.status = "nothing recorded"
@@ -191,6 +194,8 @@ class App:
         self._refresh()
         first, last = span.times[0], span.times[-1]
         self.state.status = f"{drag.link}: {len(span.poses)} frame(s) {first:g}..{last:g} into the layer"
+        if recorded and self.optimize_after_recording:
+            self.run_span_optimize(len(rec.spans) - 1)
 
     def _refresh(self) -> None:
         self.keys = self.doc.key_times()
@@ -357,6 +362,14 @@ class App:
         self._start_job("optimize", lambda: optimize_job(self.doc.edit_stage, self.doc.character,
                                                          max_iter=self.optimize_iterations))
 
+    def run_span_optimize(self, index: int = -1) -> None:
+        """Optimize the dynamics over one recorded span (default: the last) in the background; playback goes on."""
+        from modan_usd_viewer.span_optimize import span_optimize_job
+
+        i = index + len(self.doc.recording.spans) if index < 0 else index
+        self._start_job("optimize span", lambda: span_optimize_job(self.doc, i, max_iter=self.span_optimize_iterations),
+                        pause=False)
+
     def _motion_editable(self) -> bool:
         if self.doc.kin is None:
             self.state.status = self.doc.problem or "no character"
@@ -366,7 +379,7 @@ class App:
             return False
         return True
 
-    def _start_job(self, name: str, prepare: Any) -> None:
+    def _start_job(self, name: str, prepare: Any, *, pause: bool = True) -> None:
         if not self._motion_editable():
             return
         try:
@@ -375,7 +388,8 @@ class App:
             self.job_report = f"{name}: {exc}"
             self.state.status = f"{name} refused: {exc}"
             return
-        self.state.playing = False
+        if pause:
+            self.state.playing = False
         self.jobs.start(name, work)
         self.job_report = f"{name} running"
         self.state.status = f"{name} running in the background"
@@ -392,6 +406,9 @@ class App:
             self.state.status = self.job_report
             return
         outcome: MotionOutcome = job.result
+        if outcome.kind == "optimize_span":
+            self._take_span_outcome(job.name, outcome, job.elapsed_s)
+            return
         if outcome.write:
             span_layers.keep(self.doc)  # the result replaces the whole motion: pending spans are kept first
         try:
@@ -408,6 +425,17 @@ class App:
             self._refresh()
         self.job_report = f"{outcome.message} ({job.elapsed_s:.1f} s)" + ("" if wrote else "; not written")
         self.state.status = f"{job.name}: {self.job_report}"
+
+    def _take_span_outcome(self, name: str, outcome: MotionOutcome, elapsed_s: float) -> None:
+        from modan_usd_viewer.span_optimize import apply_span_outcome
+
+        self.outcome = outcome
+        if apply_span_outcome(self.doc, outcome):
+            self._refresh()
+            self.job_report = f"{outcome.message} ({elapsed_s:.1f} s)"
+        else:
+            self.job_report = f"{outcome.message}; not written (the motion is unchanged)"
+        self.state.status = f"{name}: {self.job_report}"
 
     def save(self) -> None:
         """Save the edit layer atomically."""

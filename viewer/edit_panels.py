@@ -27,7 +27,16 @@ def _remember(app: App, name: str) -> None:
 
 
 def spans_list(app: App) -> None:
-    """Every recorded span: its frames, a Mute checkbox (USD layer muting), and Keep for all of them."""
+    """Optimize after recording; every recorded span: its frames, a Mute checkbox (USD layer muting); Keep."""
+    _, app.optimize_after_recording = imgui.checkbox("Optimize after recording", app.optimize_after_recording)
+    _remember(app, "optimize_after")
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("after a span recorded while playing, optimize its dynamics in the background")
+    if app.optimize_after_recording:
+        imgui.same_line()
+        imgui.set_next_item_width(60)
+        _, app.span_optimize_iterations = imgui.input_int("iter##span", app.span_optimize_iterations, 0, 0)
+        app.span_optimize_iterations = max(1, app.span_optimize_iterations)
     spans = app.doc.recording.spans
     if not spans:
         return

@@ -148,6 +148,7 @@ class MotionOutcome:
         metrics_after: Metrics of the produced motion.
         result: The :class:`~modan_usd.solvers.motion.OptimizeResult` (optimize), else None.
         write: Whether the motion should be written (False after a diverged optimization).
+        span_index: The recorded span optimized (``"optimize_span"``), else None.
     """
 
     kind: str
@@ -158,6 +159,7 @@ class MotionOutcome:
     metrics_after: dict[str, Any] = field(default_factory=dict)
     result: Any = None
     write: bool = True
+    span_index: int | None = None
 
 
 def interpolate_job(stage: Any, character: Any, *, method: str = "linear",

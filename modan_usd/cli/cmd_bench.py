@@ -56,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``bench`` subcommand."""
     p = sub.add_parser("bench", help="rerun a benchmark (see docs/benchmarks.md)")
     p.add_argument("name", metavar="NAME", help=f"one of: {', '.join(BENCHMARKS)}")
-    p.add_argument("--repeats", type=int, default=20, help="repetitions per row")
+    p.add_argument("--repeats", type=int, default=None, help="repetitions per row (default: the benchmark's own)")
     add_json(p)
     p.set_defaults(func=run)
 
@@ -65,9 +65,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the benchmark."""
     if args.name not in BENCHMARKS:
         raise InputError(f"benchmark '{args.name}' does not exist; benchmarks are: {', '.join(BENCHMARKS)}")
-    if args.repeats < 1:
+    if args.repeats is not None and args.repeats < 1:
         raise InputError(f"--repeats {args.repeats} must be >= 1")
-    rows = _load(BENCHMARKS[args.name]).run(args.repeats)
+    script = _load(BENCHMARKS[args.name])
+    rows = script.run() if args.repeats is None else script.run(args.repeats)
     header = f"{'name':<16} {'median_s':>12} {'min_s':>12} {'max_s':>12} {'n':>5}  notes"
     lines = [header, "-" * len(header)]
     for r in rows:

@@ -424,7 +424,7 @@ def _available_qp_solvers() -> list[str]:
     return [s for s in ("daqp", "quadprog", "proxqp") if s in qpsolvers.available_solvers]
 
 
-def run(repeats: int = 20) -> list[dict]:
+def run(repeats: int = 100) -> list[dict]:
     """Run every row; see the module doc.
 
     The solvers are timed round-robin in blocks (10 drags or 5 sequences of
@@ -521,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line: print the table (or ``--json`` rows)."""
     parser = argparse.ArgumentParser(prog="bench_ik", description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print the rows as JSON")
-    parser.add_argument("--repeats", type=int, default=20, help="timed repetitions per drag")
+    parser.add_argument("--repeats", type=int, default=100, help="timed repetitions per drag")
     args = parser.parse_args(argv)
     rows = run(args.repeats)
     if args.json:

@@ -165,3 +165,46 @@ def test_stage_pins_load_and_their_priority_goes_into_the_layer(pinned_walk, tmp
     pins = {p.name: p for p in read_pins(stage, find_skel_root(stage))}
     assert (pins["HandPin"].level, pins["HandPin"].importance) == (2, 0.5)
     assert set(pins) == {"HandPin", "FootContact"} and sha(pinned_walk) == before
+
+
+# ----------------------------------------------------------------- autosave offered on the next start
+
+
+def _edited_and_autosaved(walk, layer):
+    doc = Document(walk, layer)
+    doc.set_attribute("LeftFoot", "modan:mass", 3.5)
+    return doc.autosave()
+
+
+def test_an_autosave_newer_than_the_layer_is_offered_and_restored(walk, tmp_path):
+    from modan_usd_viewer.app import App
+
+    before = sha(walk)
+    layer = tmp_path / "crash.usda"
+    auto = _edited_and_autosaved(walk, layer)
+    doc = Document(walk, layer)
+    assert doc.autosave_pending() and doc.link("LeftFoot").mass_kg != pytest.approx(3.5)
+    asking = App(doc)
+    assert asking.autosave_offer and "unsaved edits" in asking.state.status
+    asking.restore_autosave()
+    assert not asking.autosave_offer and asking.doc.dirty
+    assert asking.doc.link("LeftFoot").mass_kg == pytest.approx(3.5)  # the character read again
+    assert not layer.exists() and sha(walk) == before  # nothing written until Save
+    asking.save()
+    assert Document(walk, layer).link("LeftFoot").mass_kg == pytest.approx(3.5)
+    assert not Document(walk, layer).autosave_pending()  # the layer is now newer than the autosave
+    assert auto.exists()
+
+
+def test_an_autosave_is_discarded_or_refused_when_damaged(walk, tmp_path):
+    from modan_usd_viewer.app import App
+
+    layer = tmp_path / "crash.usda"
+    auto = _edited_and_autosaved(walk, layer)
+    app = App(Document(walk, layer), autosave="discard")
+    assert not auto.exists() and not app.autosave_offer
+    assert app.doc.link("LeftFoot").mass_kg != pytest.approx(3.5)
+    auto.write_text("#usda 1.0\n(\n  this is not usd\n")
+    app = App(Document(walk, layer), autosave="restore")
+    assert "could not restore the autosave" in app.state.status and not app.doc.dirty
+    assert app.doc.link("LeftFoot").mass_kg != pytest.approx(3.5)

@@ -315,3 +315,29 @@ def test_optimize_after_recording_runs_over_the_recorded_span(walk, tmp_path):
     assert plain.size >= 3, plain
     assert optimized.max() > plain.max() and optimized.max() <= plain.max() + 4, (plain, optimized)  # the margin
     assert optimized.min() >= plain.min() - 4 and sha(walk) == before
+
+
+def test_the_autosave_of_a_session_is_offered_on_the_next_start_and_restored(walk, tmp_path):
+    """Run 1 quits with unsaved edits (autosave); run 2 opens the modal and clicks Restore, then Save."""
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    before = sha(walk)
+    layer = tmp_path / "edit.usda"
+    first = [{"at": 3, "mouse_to_link": "LeftForeArm"}, {"at": 4, "press": 0},
+             *({"at": 5 + k, "mouse_by": [-5, -5]} for k in range(4)), {"at": 10, "release": 0}]
+    (tmp_path / "1.json").write_text(json.dumps(first))
+    assert view(walk, "--layer", layer, "--frames", 12, "--script", tmp_path / "1.json").returncode == 0
+    assert (tmp_path / ".edit.autosave.usda").exists() and not layer.exists()
+    second = [{"at": 3, "mouse_to_widget": "autosave:restore"}, {"at": 4, "press": 0}, {"at": 5, "release": 0},
+              {"at": 7, "action": "save"}]
+    (tmp_path / "2.json").write_text(json.dumps(second))
+    result = view(walk, "--layer", layer, "--frames", 9, "--script", tmp_path / "2.json")
+    assert result.returncode == 0, result.stderr
+    assert "restored the autosave" in result.stderr and layer.exists()
+    doc = Document(walk)
+    _, Q = read_motion(open_stage(layer), doc.kin, doc.frames)
+    assert np.abs(Q[0] - doc.base_Q[0]).max() > 1e-3 and sha(walk) == before  # the drag of run 1, saved
+    result = view(walk, "--layer", layer, "--frames", 3)  # the layer is newer now: nothing offered
+    assert result.returncode == 0 and "autosave" not in result.stderr

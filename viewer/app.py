@@ -43,11 +43,13 @@ class App:
         size: Window size, px.
         play: Start playing.
         script: Input events to replay (see :meth:`replay`).
+        autosave: What to do with an autosave newer than the layer: ``"ask"`` (a modal offers it),
+            ``"restore"`` or ``"discard"``.
     """
 
     def __init__(self, doc: Document, *, frames: int | None = None, screenshot: str | os.PathLike[str] | None = None,
                  size: tuple[int, int] = (1280, 720), play: bool = False,
-                 script: list[dict[str, Any]] | None = None) -> None:
+                 script: list[dict[str, Any]] | None = None, autosave: str = "ask") -> None:
         self.doc = doc
         self.script = sorted(script or [], key=lambda e: int(e.get("at", 0)))
         self.view_origin = (0.0, 0.0)
@@ -85,6 +87,44 @@ class App:
                 self.state.pins.add(pin.link)
                 self.state.pin_priorities[pin.link] = PinPriority(pin.level, pin.importance)
         self._build_scene()
+        self.autosave_offer = False
+        if doc.autosave_pending():
+            if autosave == "restore":
+                self.restore_autosave()
+            elif autosave == "discard":
+                self.discard_autosave()
+            else:
+                self.autosave_offer = True
+                self.state.status = f"unsaved edits from an earlier session: {doc.autosave_path().name}"
+
+    # ------------------------------------------------------------------ autosave offered on start
+
+    def restore_autosave(self) -> None:
+        """Take the autosave's edits into the layer (unsaved until Save) and show them."""
+        self.autosave_offer = False
+        try:
+            path = self.doc.restore_autosave()
+        except ModanError as exc:
+            self.state.status = f"could not restore the autosave: {exc}"
+            return
+        s = self.state
+        s.start, s.end, s.fps = self.doc.start, self.doc.end, self.doc.fps
+        s.time = min(max(s.time, s.start), s.end)
+        self.live_q = None
+        self._refresh()
+        s.status = f"restored the unsaved edits of {path.name}; Save writes them into {self.doc.layer_path.name}"
+        self.messages.append(f"restored the autosave {path}")
+
+    def discard_autosave(self) -> None:
+        """Delete the autosave and go on with the layer as saved."""
+        self.autosave_offer = False
+        try:
+            path = self.doc.discard_autosave()
+        except OSError as exc:
+            self.state.status = f"could not delete the autosave: {exc.strerror or exc}"
+            return
+        self.state.status = f"discarded {path.name}"
+        self.messages.append(f"discarded the autosave {path}")
 
     # ------------------------------------------------------------------ scene
 
@@ -200,6 +240,8 @@ class App:
     def _refresh(self) -> None:
         self.keys = self.doc.key_times()
         self.plot_cache = None
+        if self.doc.render_data is None:
+            return
         self.doc.reread_render_data()
         overlays = self.scene.overlays
         self._build_scene()
@@ -495,6 +537,7 @@ class App:
         imgui.end_child()
         panels.timeline_panel(self)
         panels.status_line(self)
+        edit_panels.autosave_modal(self)
         s.frame += 1
         if self.frames is not None and s.frame >= self.frames:
             hello_imgui.get_runner_params().app_shall_exit = True
@@ -565,8 +608,9 @@ class App:
 
 def run(stage: str | os.PathLike[str], *, layer: str | os.PathLike[str] | None = None, frames: int | None = None,
         screenshot: str | os.PathLike[str] | None = None, size: tuple[int, int] = (1280, 720),
-        play: bool = False, script: list[dict[str, Any]] | None = None) -> App:
+        play: bool = False, script: list[dict[str, Any]] | None = None, autosave: str = "ask") -> App:
     """Open the viewer on a stage (what ``modan view`` does) and return the app after the window closes."""
-    app = App(Document(stage, layer), frames=frames, screenshot=screenshot, size=size, play=play, script=script)
+    app = App(Document(stage, layer), frames=frames, screenshot=screenshot, size=size, play=play, script=script,
+              autosave=autosave)
     app.run()
     return app

@@ -131,3 +131,28 @@ def pins_panel(app: App) -> None:
         if imgui.is_item_deactivated_after_edit() and key in app.attr_pending:
             app.set_pin_priority(name, prio.level, app.attr_pending.pop(key))
     imgui.end_table()
+
+
+def autosave_modal(app: App) -> None:
+    """Offer an autosave newer than the layer (left by a crash or a quit): Restore or Discard."""
+    if not app.autosave_offer:
+        return
+    title = "Unsaved edits found"
+    if not imgui.is_popup_open(title):
+        imgui.open_popup(title)
+    if not imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+        return
+    path = app.doc.autosave_path()
+    imgui.text(f"{path.name} beside the layer is newer than {app.doc.layer_path.name}")
+    imgui.text("(edits not saved when the viewer last closed or crashed).")
+    imgui.text("Restore them into the layer (unsaved until Save), or discard the autosave?")
+    if imgui.button("Restore", imgui.ImVec2(120, 0)):
+        app.restore_autosave()
+        imgui.close_current_popup()
+    _remember(app, "autosave:restore")
+    imgui.same_line()
+    if imgui.button("Discard", imgui.ImVec2(120, 0)):
+        app.discard_autosave()
+        imgui.close_current_popup()
+    _remember(app, "autosave:discard")
+    imgui.end_popup()

@@ -56,6 +56,8 @@ ACTIONS: dict[str, Any] = {
     "set_attribute": lambda app, e: app.set_attribute(str(e["link"]), str(e["attr"]), e["value"]),
     "revert_attribute": lambda app, e: app.revert_attribute(str(e["link"]), str(e["attr"])),
     "mute": _mute,
+    "restore_autosave": lambda app, e: app.restore_autosave(),
+    "discard_autosave": lambda app, e: app.discard_autosave(),
     "optimize_after": lambda app, e: setattr(app, "optimize_after_recording", bool(e.get("on", True))),
     "optimize_span": lambda app, e: app.run_span_optimize(int(e.get("span", -1))),
     "pin": lambda app, e: app.state.toggle_pin(str(e["link"])),

@@ -238,15 +238,21 @@ class Document:
     """
 
     def __init__(self, stage_path: str | os.PathLike[str], layer_path: str | os.PathLike[str] | None = None) -> None:
-        from modan_usd.character.pinocchio_model import build_model
-        from modan_usd.usd.character_reader import read_character
-        from modan_usd.usd.motion_io import read_motion
-        from modan_usd.usd.render_io import read_render_data
         from modan_usd.usd.stage_io import open_edit_stage
 
         self.stage_path = Path(stage_path)
         self.layer_path = Path(layer_path) if layer_path else default_layer_path(stage_path)
         self.edit_stage = open_edit_stage(self.stage_path, self.layer_path)
+        self._read_stage()
+        self.dirty = False
+
+    def _read_stage(self) -> None:
+        """Read what is drawn and edited from the edit stage: render data, range, character, model, base motion."""
+        from modan_usd.character.pinocchio_model import build_model
+        from modan_usd.usd.character_reader import read_character
+        from modan_usd.usd.motion_io import read_motion
+        from modan_usd.usd.render_io import read_render_data
+
         self.problem = ""
         try:
             self.render_data = read_render_data(self.edit_stage)
@@ -274,8 +280,7 @@ class Document:
             self.character, self.kin = None, None
             self.problem = self.problem or f"no editable character: {exc}"
         self.recording = RecordingSession(self.frames, self.base_Q)
-        self.dirty = False
-        self.attribute_version = 0
+        self.attribute_version = getattr(self, "attribute_version", -1) + 1
         self._sources_key: tuple[str, int] | None = None
         self._sources: dict[str, dict[str, Any]] = {}
 
@@ -474,6 +479,33 @@ class Document:
     def autosave_path(self) -> Path:
         """Where unsaved edits go on quit and every 30 s: ``.<layer>.autosave.usda`` beside the layer."""
         return self.layer_path.with_name(f".{self.layer_path.stem}.autosave{self.layer_path.suffix}")
+
+    def autosave_pending(self) -> bool:
+        """An autosave newer than the layer exists beside it (edits left unsaved by a crash or a quit)."""
+        auto = self.autosave_path()
+        if not auto.is_file():
+            return False
+        return not self.layer_path.exists() or auto.stat().st_mtime > self.layer_path.stat().st_mtime
+
+    def restore_autosave(self) -> Path:
+        """Put the autosave's content into the edit layer (unsaved until Save) and read the stage again.
+
+        Raises:
+            StageError: The autosave cannot be read (nothing changes).
+        """
+        from modan_usd.usd.recording_layers import load_into_root
+
+        path = self.autosave_path()
+        load_into_root(self.edit_stage, path)
+        self._read_stage()
+        self.dirty = True
+        return path
+
+    def discard_autosave(self) -> Path:
+        """Delete the autosave (the layer stays as it is on disk)."""
+        path = self.autosave_path()
+        path.unlink(missing_ok=True)
+        return path
 
     def autosave(self) -> Path:
         """Write the edit layer to :meth:`autosave_path` (the layer itself and ``dirty`` stay as they are)."""

@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--play", action="store_true", help="start playing")
     p.add_argument("--script", metavar="FILE.json",
                    help="with --frames: replay input events (a JSON list; see docs/viewer.md)")
+    p.add_argument("--autosave", choices=("ask", "restore", "discard"), default="ask",
+                   help="an autosave newer than the layer (edits left unsaved by a crash): ask in a modal "
+                        "(default), restore it, or discard it")
     p.set_defaults(func=run)
 
 
@@ -62,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"modan view needs the viewer extra ('{missing}' is not installed): {INSTALL_HINT}") from None
     try:
         app = viewer_app.run(args.stage, layer=args.layer, frames=args.frames, screenshot=args.screenshot,
-                             size=size, play=args.play, script=script)
+                             size=size, play=args.play, script=script, autosave=args.autosave)
     except RuntimeError as exc:
         if "glfw" not in str(exc).lower():
             raise

@@ -153,6 +153,21 @@ def flattened_layer(stage: Usd.Stage, top: Any | None) -> Sdf.Layer:
     return out
 
 
+def load_into_root(stage: Usd.Stage, path: str | os.PathLike[str]) -> None:
+    """Replace the root (recording) layer's content with a saved layer's (restoring an autosave).
+
+    Raises:
+        StageError: When the file is not a readable layer (the root is unchanged).
+    """
+    try:
+        source = Sdf.Layer.OpenAsAnonymous(str(Path(path).resolve()))
+    except Exception:  # pxr raises Tf.ErrorException for a damaged file
+        source = None
+    if source is None:
+        raise StageError(f"'{path}' is not a readable USD layer")
+    stage.GetRootLayer().TransferContent(source)
+
+
 def save_flattened(stage: Usd.Stage, path: str | os.PathLike[str], top: Any | None) -> Path:
     """Write the root layer with ``top``'s motion merged in to ``path`` atomically (memory unchanged).
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -208,3 +209,79 @@ def test_an_autosave_is_discarded_or_refused_when_damaged(walk, tmp_path):
     app = App(Document(walk, layer), autosave="restore")
     assert "could not restore the autosave" in app.state.status and not app.doc.dirty
     assert app.doc.link("LeftFoot").mass_kg != pytest.approx(3.5)
+
+
+# ----------------------------------------------------------------- a read-only edit layer
+
+
+@pytest.fixture
+def read_only_walk(walk, tmp_path):
+    """The walk in a folder without write permission (its default layer is read-only)."""
+    import shutil
+
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    path = Path(shutil.copy(walk, folder / "walk.usda"))
+    folder.chmod(0o555)
+    yield path
+    folder.chmod(0o755)
+
+
+def test_write_problems_are_told_for_files_and_folders(tmp_path):
+    from modan_usd_viewer.layer_access import check_save_path, write_problem
+
+    assert write_problem(tmp_path / "new.usda") is None
+    locked = tmp_path / "locked.usda"
+    locked.write_text("#usda 1.0\n")
+    locked.chmod(0o444)
+    assert "is read-only" in write_problem(locked)
+    folder = tmp_path / "shut"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        assert "not writable" in write_problem(folder / "x.usda")
+        for bad, words in (
+            ("", "type a path"),
+            (tmp_path / "x.txt", "not a USD layer"),
+            (tmp_path, "folder"),
+            (folder / "x.usda", "not writable"),
+            (locked, "read-only"),
+            (tmp_path / "nowhere" / "x.usda", "does not exist"),
+        ):
+            with pytest.raises(InputError, match=words):
+                check_save_path(bad, tmp_path / "walk.usda")
+        stage = tmp_path / "walk.usda"
+        stage.write_text("#usda 1.0\n")
+        with pytest.raises(InputError, match="input stage"):
+            check_save_path(stage, stage)
+    finally:
+        folder.chmod(0o755)
+
+
+def test_a_read_only_layer_opens_says_so_and_saves_to_another_path(read_only_walk, tmp_path):
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd_viewer.app import App
+
+    before = sha(read_only_walk)
+    app = App(Document(read_only_walk))
+    doc = app.doc
+    assert doc.read_only and "not writable" in doc.read_only and "another path" in app.state.status
+    doc.set_attribute("LeftFoot", "modan:mass", 3.25)
+    q = doc.base_q(10)  # another frame's pose recorded at frame 4
+    doc.recording.begin("x")
+    doc.recording.add(4, q)
+    from modan_usd_viewer import span_layers
+
+    span_layers.commit(doc, doc.recording.end())
+    app.save()  # refused: the modal opens with a writable suggestion
+    assert app.save_as_open and "another path" in app.save_as_error and app.save_as_path.endswith("walk_recording.usda")
+    assert sorted(p.name for p in read_only_walk.parent.iterdir()) == ["walk.usda"]
+    assert not app.save_as(str(read_only_walk)) and app.save_as_open  # the input: refused, still open
+    other = tmp_path / "elsewhere" / "edits.usda"
+    other.parent.mkdir()
+    assert app.save_as(str(other)) and not app.save_as_open and doc.layer_path == other and not doc.read_only
+    saved = Document(read_only_walk, other)  # relative sublayer re-anchored to the new folder
+    assert saved.link("LeftFoot").mass_kg == pytest.approx(3.25)
+    np.testing.assert_allclose(read_motion(saved.edit_stage, saved.kin, np.array([4.0]))[1][0], q, atol=1e-5)
+    app.save()  # the new path is the layer from now on
+    assert "saved" in app.state.status and sha(read_only_walk) == before

@@ -341,3 +341,32 @@ def test_the_autosave_of_a_session_is_offered_on_the_next_start_and_restored(wal
     assert np.abs(Q[0] - doc.base_Q[0]).max() > 1e-3 and sha(walk) == before  # the drag of run 1, saved
     result = view(walk, "--layer", layer, "--frames", 3)  # the layer is newer now: nothing offered
     assert result.returncode == 0 and "autosave" not in result.stderr
+
+
+def test_a_read_only_layer_asks_for_another_path_on_save(walk, tmp_path):
+    """Save with the layer's folder read-only opens the modal; a path typed into its field is saved."""
+    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.stage_io import open_stage
+    from modan_usd_viewer.state import Document
+
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    stage = Path(shutil.copy(walk, folder / "walk.usda"))
+    other = tmp_path / "edits.usda"
+    folder.chmod(0o555)
+    try:
+        script = [{"at": 3, "mouse_to_link": "RightHand"}, {"at": 4, "press": 0},
+                  *({"at": 5 + k, "mouse_by": [5, -6]} for k in range(4)), {"at": 10, "release": 0},
+                  {"at": 11, "key": "ctrl+s"}, {"at": 14, "mouse_to_widget": "save_as:path"}, {"at": 15, "press": 0},
+                  {"at": 16, "release": 0}, {"at": 18, "text": str(other)},
+                  {"at": 20, "mouse_to_widget": "save_as:save"}, {"at": 21, "press": 0}, {"at": 22, "release": 0}]
+        (tmp_path / "ro.json").write_text(json.dumps(script))
+        result = view(stage, "--frames", 25, "--script", tmp_path / "ro.json")
+        assert result.returncode == 0, result.stderr
+        assert sorted(p.name for p in folder.iterdir()) == ["walk.usda"]  # nothing written in the read-only folder
+    finally:
+        folder.chmod(0o755)
+    assert other.exists() and "autosave" not in result.stderr  # saved: nothing left unsaved at quit
+    doc = Document(walk)
+    _, Q = read_motion(open_stage(other), doc.kin, doc.frames)
+    assert np.abs(Q[0] - doc.base_Q[0]).max() > 1e-3

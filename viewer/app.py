@@ -87,6 +87,13 @@ class App:
                 self.state.pins.add(pin.link)
                 self.state.pin_priorities[pin.link] = PinPriority(pin.level, pin.importance)
         self._build_scene()
+        self.save_as_open, self.save_as_error = False, ""
+        self.save_as_path = ""
+        if doc.read_only:
+            from modan_usd_viewer.layer_access import suggest_path
+
+            self.save_as_path = str(suggest_path(doc.layer_path))
+            self.state.status = f"{doc.read_only}: Save will ask for another path"
         self.autosave_offer = False
         if doc.autosave_pending():
             if autosave == "restore":
@@ -480,11 +487,30 @@ class App:
         self.state.status = f"{name}: {self.job_report}"
 
     def save(self) -> None:
-        """Save the edit layer atomically."""
+        """Save the edit layer atomically; a read-only layer (or a failing save) asks for another path."""
         try:
             self.state.status = f"saved {self.doc.save()}"
-        except Exception as exc:  # a read-only folder, a full disk: say so, keep the edits
+        except Exception as exc:  # a read-only layer, a full disk: say so, keep the edits, offer another path
             self.state.status = f"save failed: {exc}"
+            self.save_as_error = str(exc)
+            if not self.save_as_path:
+                from modan_usd_viewer.layer_access import suggest_path
+
+                self.save_as_path = str(suggest_path(self.doc.layer_path))
+            self.save_as_open = True
+
+    def save_as(self, path: str) -> bool:
+        """Save the edit layer to another path (the layer from now on); a bad path keeps the modal open."""
+        self.save_as_path = str(path)
+        try:
+            written = self.doc.save_as(path)
+        except (ModanError, OSError) as exc:
+            self.save_as_error = str(exc)
+            self.state.status = f"save failed: {exc}"
+            return False
+        self.save_as_open, self.save_as_error = False, ""
+        self.state.status = f"saved {written} (the layer from now on)"
+        return True
 
     # ------------------------------------------------------------------ scripted input
 
@@ -538,6 +564,7 @@ class App:
         panels.timeline_panel(self)
         panels.status_line(self)
         edit_panels.autosave_modal(self)
+        edit_panels.save_as_modal(self)
         s.frame += 1
         if self.frames is not None and s.frame >= self.frames:
             hello_imgui.get_runner_params().app_shall_exit = True

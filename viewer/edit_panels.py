@@ -135,9 +135,12 @@ def pins_panel(app: App) -> None:
 
 def autosave_modal(app: App) -> None:
     """Offer an autosave newer than the layer (left by a crash or a quit): Restore or Discard."""
-    if not app.autosave_offer:
-        return
     title = "Unsaved edits found"
+    if not app.autosave_offer:
+        if imgui.is_popup_open(title) and imgui.begin_popup_modal(title)[0]:  # decided elsewhere (a script)
+            imgui.close_current_popup()
+            imgui.end_popup()
+        return
     if not imgui.is_popup_open(title):
         imgui.open_popup(title)
     if not imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
@@ -155,4 +158,35 @@ def autosave_modal(app: App) -> None:
         app.discard_autosave()
         imgui.close_current_popup()
     _remember(app, "autosave:discard")
+    imgui.end_popup()
+
+
+def save_as_modal(app: App) -> None:
+    """The layer cannot be written (read-only, or the save failed): say why and take another path."""
+    title = "Save the layer to another path"
+    if not app.save_as_open:
+        if imgui.is_popup_open(title) and imgui.begin_popup_modal(title)[0]:  # decided elsewhere (a script)
+            imgui.close_current_popup()
+            imgui.end_popup()
+        return
+    if not imgui.is_popup_open(title):
+        imgui.open_popup(title)
+    if not imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+        return
+    imgui.text(app.doc.read_only or f"{app.doc.layer_path} could not be written")
+    imgui.text("The edits are kept. Save them to another layer file (it sublayers the stage as the first did):")
+    imgui.set_next_item_width(520)
+    _, app.save_as_path = imgui.input_text("##save_as_path", app.save_as_path, imgui.InputTextFlags_.auto_select_all)
+    _remember(app, "save_as:path")
+    if app.save_as_error:
+        imgui.text_colored(imgui.ImVec4(1.0, 0.45, 0.4, 1.0), app.save_as_error)
+    if imgui.button("Save here", imgui.ImVec2(120, 0)) and app.save_as(app.save_as_path):
+        imgui.close_current_popup()
+    _remember(app, "save_as:save")
+    imgui.same_line()
+    if imgui.button("Cancel", imgui.ImVec2(120, 0)):
+        app.save_as_open = False
+        app.state.status = "not saved: the edits are kept (Save asks again)"
+        imgui.close_current_popup()
+    _remember(app, "save_as:cancel")
     imgui.end_popup()

@@ -258,7 +258,8 @@ def recording_panel(app: App) -> None:
         app.save()
     imgui.text(f"spans: {len(doc.recording.spans)}   frames recorded: {doc.recording.recorded_times().size}")
     edit_panels.spans_list(app)
-    imgui.text_wrapped(f"layer: {doc.layer_path}")
+    imgui.text_wrapped(f"layer: {doc.layer_path}" + (" (read-only: Save asks for another path)"
+                                                     if doc.read_only else ""))
     _, state.show_joints = imgui.checkbox("Show joints", state.show_joints)
     if imgui.button("Frame (F)"):
         app.frame_all()

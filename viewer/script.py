@@ -6,8 +6,8 @@ races): ``{"mouse_to_link": NAME}``, ``{"mouse_to_widget": ID}`` (a widget
 drawn last frame: an attribute field ``modan:mass``, its Revert button
 ``revert:modan:mass``, or any id in ``App.widget_rects``), ``{"mouse_to":
 [x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"press": BUTTON}``, ``{"release":
-BUTTON}``, ``{"key": "p"}`` (down this frame, up the next; ``"shift+k"``
-holds Shift too) and ``{"text": "4.5"}``. Actions call the app directly:
+BUTTON}``, ``{"key": "p"}`` (down this frame, up the next; ``"shift+k"``,
+``"ctrl+s"`` hold the modifier too) and ``{"text": "4.5"}``. Actions call the app directly:
 ``{"action": NAME, ...}`` with the names of :data:`ACTIONS`.
 """
 
@@ -56,6 +56,7 @@ ACTIONS: dict[str, Any] = {
     "set_attribute": lambda app, e: app.set_attribute(str(e["link"]), str(e["attr"]), e["value"]),
     "revert_attribute": lambda app, e: app.revert_attribute(str(e["link"]), str(e["attr"])),
     "mute": _mute,
+    "save_as": lambda app, e: app.save_as(str(e["path"])),
     "restore_autosave": lambda app, e: app.restore_autosave(),
     "discard_autosave": lambda app, e: app.discard_autosave(),
     "optimize_after": lambda app, e: setattr(app, "optimize_after_recording", bool(e.get("on", True))),
@@ -86,10 +87,10 @@ def link_pixel(app: App, link: str) -> tuple[float, float]:
     return app.view_origin[0] + cols[k] + 0.5, app.view_origin[1] + rows[k] + 0.5
 
 
-def _key(name: str) -> tuple[Any, bool]:
-    """The ImGui key of ``"k"`` / ``"shift+k"`` and whether Shift is held."""
-    shift, _, base = str(name).lower().rpartition("+")
-    return getattr(imgui.Key, base), shift == "shift"
+def _key(name: str) -> tuple[Any, list[Any]]:
+    """The ImGui key of ``"k"`` / ``"shift+k"`` / ``"ctrl+s"`` and the modifier keys held with it."""
+    *mods, base = str(name).lower().split("+")
+    return getattr(imgui.Key, base), [getattr(imgui.Key, f"mod_{m}") for m in mods]
 
 
 def replay(app: App) -> None:
@@ -118,16 +119,16 @@ def replay(app: App) -> None:
         if "text" in event:
             io.add_input_characters_utf8(str(event["text"]))
         if "key" in event:
-            key, shift = _key(event["key"])
-            if shift:
-                io.add_key_event(imgui.Key.mod_shift, True)
+            key, mods = _key(event["key"])
+            for mod in mods:
+                io.add_key_event(mod, True)
             io.add_key_event(key, True)
             app.script.insert(0, {"at": app.state.frame + 1, "key_up": event["key"]})
         if "key_up" in event:
-            key, shift = _key(event["key_up"])
+            key, mods = _key(event["key_up"])
             io.add_key_event(key, False)
-            if shift:
-                io.add_key_event(imgui.Key.mod_shift, False)
+            for mod in mods:
+                io.add_key_event(mod, False)
         action = event.get("action")
         if action is not None:
             if action not in ACTIONS:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from modan_usd.errors import ModanError
+from modan_usd.errors import InputError, ModanError
 from modan_usd_viewer.camera import UP_VECTORS, Camera, frame_bounds, look_at, perspective_window, view_projection
 from modan_usd_viewer.drag import PinPriority, PoseDrag  # noqa: F401  (PoseDrag re-exported: the state's API)
 from modan_usd_viewer.recording import RecordingSession, nearest_frame_index
@@ -239,10 +239,12 @@ class Document:
 
     def __init__(self, stage_path: str | os.PathLike[str], layer_path: str | os.PathLike[str] | None = None) -> None:
         from modan_usd.usd.stage_io import open_edit_stage
+        from modan_usd_viewer.layer_access import write_problem
 
         self.stage_path = Path(stage_path)
         self.layer_path = Path(layer_path) if layer_path else default_layer_path(stage_path)
-        self.edit_stage = open_edit_stage(self.stage_path, self.layer_path)
+        self.edit_stage = open_edit_stage(self.stage_path, self.layer_path, require_writable=False)
+        self.read_only: str | None = write_problem(self.layer_path)  # why Save needs another path (None: it does not)
         self._read_stage()
         self.dirty = False
 
@@ -480,6 +482,20 @@ class Document:
         """Where unsaved edits go on quit and every 30 s: ``.<layer>.autosave.usda`` beside the layer."""
         return self.layer_path.with_name(f".{self.layer_path.stem}.autosave{self.layer_path.suffix}")
 
+    def save_as(self, path: str | os.PathLike[str]) -> Path:
+        """Write the edit layer to another path (checked first), which becomes the layer from now on.
+
+        Raises:
+            InputError: A bad or unwritable path (nothing written).
+        """
+        from modan_usd_viewer import span_layers
+        from modan_usd_viewer.layer_access import check_save_path
+
+        target = check_save_path(path, self.stage_path)
+        written = span_layers.save(self, target)
+        self.layer_path, self.read_only, self.dirty = target, None, False
+        return written
+
     def autosave_pending(self) -> bool:
         """An autosave newer than the layer exists beside it (edits left unsaved by a crash or a quit)."""
         auto = self.autosave_path()
@@ -514,9 +530,15 @@ class Document:
         return span_layers.save(self, self.autosave_path())
 
     def save(self) -> Path:
-        """Write the edit layer atomically, recorded spans merged in (the input's layers are never written)."""
+        """Write the edit layer atomically, recorded spans merged in (the input's layers are never written).
+
+        Raises:
+            InputError: The layer is read-only (:attr:`read_only`); :meth:`save_as` takes another path.
+        """
         from modan_usd_viewer import span_layers
 
+        if self.read_only:
+            raise InputError(f"{self.read_only}; save the edits to another path")
         path = span_layers.save(self, self.layer_path)
         self.dirty = False
         return path

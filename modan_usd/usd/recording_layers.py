@@ -143,13 +143,29 @@ def merge_span_into(stage: Usd.Stage, layer: Any) -> None:
     _copy_motion(layer, stage.GetRootLayer())
 
 
-def flattened_layer(stage: Usd.Stage, top: Any | None) -> Sdf.Layer:
-    """An anonymous copy of the root layer with the motion of span layer ``top`` (if any) merged in."""
+def _root_folder(root: Sdf.Layer) -> Path:
+    return Path(root.realPath or root.identifier).resolve().parent
+
+
+def flattened_layer(stage: Usd.Stage, top: Any | None, folder: Path | None = None) -> Sdf.Layer:
+    """An anonymous copy of the root layer with the motion of span layer ``top`` (if any) merged in.
+
+    Args:
+        stage: The edit stage.
+        top: The strongest unmuted span layer, or None.
+        folder: Where the copy will be written; its relative sublayer paths are re-anchored there.
+    """
     root = stage.GetRootLayer()
     out = Sdf.Layer.CreateAnonymous(f"flat{Path(root.identifier).suffix or '.usda'}")
     out.TransferContent(root)
     if top is not None:
         _copy_motion(top, out)
+    if folder is not None and folder != _root_folder(root):
+        anchored = []
+        for sub in root.subLayerPaths:
+            absolute = root.ComputeAbsolutePath(sub)
+            anchored.append(os.path.relpath(absolute, folder) if absolute and Path(absolute).exists() else sub)
+        out.subLayerPaths = anchored
     return out
 
 
@@ -174,15 +190,18 @@ def save_flattened(stage: Usd.Stage, path: str | os.PathLike[str], top: Any | No
     Without a span layer this is the plain atomic save of the root. With one,
     the root itself stays as it was in memory (the spans stay undoable and
     mutable); a layer registered at ``path`` is reloaded by the save, so the
-    root's content is put back when it is that layer.
+    root's content is put back when it is that layer. Saved into another
+    folder than the root's (a "save as"), the relative sublayer paths are
+    re-anchored there.
     """
     root = stage.GetRootLayer()
-    if top is None:
+    folder = Path(path).resolve().parent
+    if top is None and folder == _root_folder(root):
         return save_layer_atomic(root, path)
     snapshot = Sdf.Layer.CreateAnonymous("snapshot.usda")
     snapshot.TransferContent(root)
     try:
-        return save_layer_atomic(flattened_layer(stage, top), path)
+        return save_layer_atomic(flattened_layer(stage, top, folder), path)
     finally:
         if root.ExportToString() != snapshot.ExportToString():
             root.TransferContent(snapshot)

@@ -127,7 +127,8 @@ def save_stage_as(stage: Usd.Stage, path: str | os.PathLike[str]) -> Path:
     return save_layer_atomic(stage.GetRootLayer(), path)
 
 
-def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.PathLike[str]) -> Usd.Stage:
+def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.PathLike[str], *,
+                    require_writable: bool = True) -> Usd.Stage:
     """A stage whose root (edit target) is the ``--layer`` file, composing the input under it.
 
     The layer is created in memory when missing (nothing touches the disk
@@ -136,6 +137,8 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
     Args:
         input_path: The stage the user gave.
         layer_path: The layer that receives the edits.
+        require_writable: Refuse a layer folder that is not writable (the viewer opens it anyway and asks
+            for another path on save).
 
     Returns:
         A stage on the edit layer; its edit target is that layer.
@@ -149,7 +152,7 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
         raise InputError(f"--layer '{layer_path}' is the input file; edits never go into the input's layers")
     source = open_stage(input_path)  # same error messages as every command
     folder = layer_path.resolve().parent
-    if not folder.is_dir() or not os.access(folder, os.W_OK):
+    if not folder.is_dir() or (require_writable and not os.access(folder, os.W_OK)):
         raise InputError(f"cannot write --layer '{layer_path}': folder '{folder}' does not exist or is not writable")
     relative = os.path.relpath(input_path, folder)
     if layer_path.exists():

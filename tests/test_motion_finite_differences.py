@@ -26,15 +26,38 @@ def _frames(n=40):
     return np.arange(n) / FPS
 
 
-def test_constant_body_velocity_is_exact(kin):
-    """Integrating a constant twist (screw for the root, constant rates for joints) gives v exactly, a = 0."""
+def test_constant_joint_rates_are_exact(kin):
+    """Joints turning at constant rates (spherical ones about fixed axes) and a root at rest: v exactly, a = 0."""
     rng = np.random.default_rng(0)
     v = rng.normal(size=kin.nv) * 0.5
+    v[:6] = 0.0
     q0 = pin.neutral(kin.model)
     Q = np.array([pin.integrate(kin.model, q0, v * t) for t in _frames()])
     V, A = velocities_accelerations(kin, Q, FPS)
     np.testing.assert_allclose(V, np.tile(v, (len(Q), 1)), atol=1e-9)
     np.testing.assert_allclose(A, 0.0, atol=1e-6)
+
+
+def test_spinning_rigid_body_in_free_fall_has_the_centre_of_mass_falling_with_g(kin):
+    """A rigid body turning at 12 rad/s about a fixed axis with its CoM on a parabola (a tucked somersault):
+    the root's rows make the implied CoM acceleration exactly g and its velocity the parabola's, whatever
+    the spin (the SE(3) screw differences would report tens of newtons of ghost force here)."""
+    t = np.arange(20) / 30.0
+    q0 = pin.neutral(kin.model)
+    data = kin.create_data()
+    Q = np.tile(q0, (t.size, 1))
+    c_target = np.stack([0.1 * t, 1.2 + 2.9 * t - 0.5 * 9.81 * t ** 2, 0.3 * t], axis=1)
+    for i, ti in enumerate(t):
+        Q[i, 3:7] = Rotation.from_rotvec([-12.0 * ti, 0.0, 0.0]).as_quat()
+        Q[i, :3] = 0.0
+        Q[i, :3] = c_target[i] - pin.centerOfMass(kin.model, data, Q[i])
+    V, A = velocities_accelerations(kin, Q, 30.0)
+    for i in range(1, t.size - 1):
+        pin.centerOfMass(kin.model, data, Q[i], V[i], A[i])
+        np.testing.assert_allclose(data.acom[0], [0.0, -9.81, 0.0], atol=1e-8)
+        np.testing.assert_allclose(data.vcom[0], [0.1, 2.9 - 9.81 * t[i], 0.3], atol=1e-8)
+    np.testing.assert_allclose(A[1:-1, 3], 0.0, atol=1e-8)
+    np.testing.assert_allclose(V[:, 3], -12.0, atol=1e-8)
 
 
 def test_quadratic_angles_and_free_fall_root(kin):

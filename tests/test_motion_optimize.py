@@ -34,10 +34,9 @@ FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
 KNOWN = {
-    ("backflip", "keep", "residual"): "backflip, keys kept: root residual force RMS -81%, torque RMS -30% (needs -90%)",
-    ("backflip", "replace", "residual"): "backflip, keys replaced: force RMS -88%, torque RMS -44%",
-    ("backflip", "keep", "torque"): "backflip: 38 (frame, joint) torques over their limits",
-    ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 13.5 m/s^2",
+    ("backflip", "keep", "torque"): "backflip: 26 (frame, joint) torques over their limits (spine, hips, "
+                                    "shoulders, toes at the push, take-off and tuck keys)",
+    ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 1.18 m/s^2",
 }
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.dynamics import DynamicsWorkspace, Sweep, root_wrench_world
-from modan_usd.solvers.motion.finite_differences import differences_from_steps, tangent_steps
+from modan_usd.solvers.motion.finite_differences import motion_derivatives
 from modan_usd.solvers.motion.friction import (
     Distribution,
     DistributionSettings,
@@ -68,7 +68,7 @@ class Evaluator:
     """Evaluates motions of one model under one contact schedule, reusing workspaces and warm starts."""
 
     def __init__(self, kin: KinematicModel, layout: JointLayout, schedule: ContactSchedule,
-                 settings: DistributionSettings | None = None) -> None:
+                 settings: DistributionSettings | None = None, torque_margin: float = 0.0) -> None:
         """Prepare the evaluator.
 
         Args:
@@ -76,7 +76,10 @@ class Evaluator:
             layout: Its joint layout.
             schedule: Contact schedule (its frame count must match the motions evaluated).
             settings: Distribution weights.
+            torque_margin: Clip the torques at ``(1 - margin) tau_max`` (the optimization's passes aim a
+                little inside the limits, so that the relaxation's geometric approach ends inside them).
         """
+        self.torque_margin = float(torque_margin)
         self.kin, self.layout, self.schedule = kin, layout, schedule
         self.settings = settings or DistributionSettings()
         env = kin.character.environment
@@ -86,6 +89,10 @@ class Evaluator:
         self.edge_dirs = np.where(schedule.sliding[..., None, None], dynamic, static)
         self.weights = root_weights(self.settings)
         self.workspace = DynamicsWorkspace(kin, schedule.points)
+        # frames of a flight (no contact on the frame and its neighbours): the root's differences are taken
+        # at the centre of mass there (finite_differences.root_at_com), which a ballistic flight constrains
+        air = ~schedule.active.any(axis=1)
+        self.flight = air & np.concatenate([[True], air[:-1]]) & np.concatenate([air[1:], [True]])
         self._free = None
 
     def evaluate(self, Q: np.ndarray, fps: float, *, inertia: bool = True, slot: int = 0) -> Evaluation:
@@ -100,7 +107,7 @@ class Evaluator:
         Returns:
             The evaluation.
         """
-        V, A = differences_from_steps(tangent_steps(self.kin, Q), fps)
+        V, A = motion_derivatives(self.kin, Q, fps, self.layout.root_q, self.layout.root_v, self.flight)
         sweep = self.workspace.sweep(Q, V, A, inertia=inertia, slot=slot)
         dist = distribute(sweep.g, sweep.J_points, self.schedule.active, self.edge_dirs, self.layout.root_v,
                           self.settings, self.layout.torque_limit_nm, self._free)
@@ -109,7 +116,7 @@ class Evaluator:
         tau_wanted = np.zeros_like(sweep.g)
         act = layout.actuated_v
         tau_wanted[:, act] = dist.remainder[:, act]
-        limit = layout.torque_limit_nm[act]
+        limit = layout.torque_limit_nm[act] * (1.0 - self.torque_margin)
         tau = np.zeros_like(tau_wanted)
         tau[:, act] = np.clip(tau_wanted[:, act], -limit, limit)
         delta = dist.remainder - tau

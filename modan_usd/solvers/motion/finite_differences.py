@@ -9,18 +9,37 @@ joint, plain subtraction for an angle):
 * ``a_i = (d_i - d_{i-1}) / h^2`` inside, ``a_0 = a_1``, ``a_{F-1} = a_{F-2}``.
 
 Both are second-order accurate inside for smooth motions, exact for constant
-body velocities and, for the angles and a non-rotating root, for quadratic
-motion. The accelerations are the derivatives of Pinocchio's velocities
-(body twists for the root), the ones RNEA and ABA take.
+rates and, for the angles, for quadratic motion. The accelerations are the
+derivatives of Pinocchio's velocities (body twists for the root), the ones
+RNEA and ABA take.
+
+**The free root** (:func:`root_at_com`) takes its angular rows from the SO(3)
+log as above, but its linear rows from the world-axis central differences
+of the point of the root frame where the centre of mass is on that frame:
+with ``rho_i = c_i - p_i`` (CoM minus root origin, world) and
+``x_j = p_j + R_j R_i^T rho_i`` for ``j = i - 1, i, i + 1``,
+
+    v_x = (x_{i+1} - x_{i-1}) / (2 h),   a_x = (x_{i+1} - 2 x_i + x_{i-1}) / h^2,
+    v_p = v_x - w x rho_i,   a_p = a_x - alpha x rho_i - w x (w x rho_i)       (world, classical)
+    v_lin = R_i^T v_p,       a_lin = R_i^T a_p - w_b x v_lin                   (body, Pinocchio's)
+
+(``w = R_i w_b``, ``alpha = R_i alpha_b``). The SE(3) screw differences would
+treat a body spinning at ``w`` with a ballistic centre of mass as accelerated
+(by about ``(w h)^2`` of its centripetal term: 37 N on a 70 kg tuck turning at
+12 rad/s at 30 fps); with these rows a rigid body's implied centre-of-mass
+acceleration is exactly the central second difference of its CoM positions,
+the one the flight metric measures, whatever its spin.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.spatial.transform import Rotation
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.errors import InputError
+from modan_usd.solvers.motion.layout import joint_layout
 
 
 def tangent_steps(kin: KinematicModel, Q: np.ndarray) -> np.ndarray:
@@ -60,7 +79,8 @@ def velocities_accelerations(kin: KinematicModel, Q: np.ndarray, fps: float) -> 
         raise InputError(f"finite differences need at least 2 frames; got {Q.shape[0]}")
     if not np.isfinite(fps) or fps <= 0.0:
         raise InputError(f"fps {fps} must be a positive number")
-    return differences_from_steps(tangent_steps(kin, Q), fps)
+    layout = joint_layout(kin)
+    return motion_derivatives(kin, Q, fps, layout.root_q, layout.root_v)
 
 
 def differences_from_steps(D: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -73,6 +93,68 @@ def differences_from_steps(D: np.ndarray, fps: float) -> tuple[np.ndarray, np.nd
     if F >= 3:
         A[1:-1] = (D[1:] - D[:-1]) * fps * fps
         A[0], A[-1] = A[1], A[-2]
+    return V, A
+
+
+def root_at_com(kin: KinematicModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray, fps: float,
+                root_q: int, root_v: int, frames: np.ndarray | None = None) -> None:
+    """Replace the free root's linear rows of ``V, A`` (F, nv) in place (module docstring, *The free root*).
+
+    Args:
+        kin: The kinematic model.
+        Q: (F, nq) configurations, F >= 3.
+        V: (F, nv) velocities (angular root rows already from the SO(3) log).
+        A: (F, nv) accelerations (same).
+        fps: Frames per second, 1/s.
+        root_q: First ``q`` index of the root.
+        root_v: First ``v`` index of the root.
+        frames: (F,) mask of the frames to replace (default all).
+    """
+    model, data = kin.model, kin.create_data()
+    F = Q.shape[0]
+    # the root joint's world frame: its placement in the universe times the free-flyer's own pose
+    joint = next(j for j in range(1, model.njoints) if model.joints[j].idx_v == root_v)
+    placement = model.jointPlacements[joint]
+    R = placement.rotation @ Rotation.from_quat(Q[:, root_q + 3:root_q + 7]).as_matrix()
+    p = placement.translation + Q[:, root_q:root_q + 3] @ placement.rotation.T
+    c = np.array([pin.centerOfMass(model, data, q) for q in Q])
+    rho = c - p
+    local = np.einsum("fji,fj->fi", R, rho)  # R_i^T rho_i
+    # x_j for j = i-1, i, i+1 with frame i's local offset (ends: one-sided)
+    lo, hi = np.maximum(np.arange(F) - 1, 0), np.minimum(np.arange(F) + 1, F - 1)
+    x_lo = p[lo] + np.einsum("fij,fj->fi", R[lo], local)
+    x_hi = p[hi] + np.einsum("fij,fj->fi", R[hi], local)
+    v_x = (x_hi - x_lo) * fps / (hi - lo)[:, None]
+    a_x = (x_hi - 2.0 * c + x_lo) * fps * fps
+    a_x[0], a_x[-1] = a_x[1], a_x[-2]
+    w_b, alpha_b = V[:, root_v + 3:root_v + 6], A[:, root_v + 3:root_v + 6]
+    w = np.einsum("fij,fj->fi", R, w_b)
+    alpha = np.einsum("fij,fj->fi", R, alpha_b)
+    v_p = v_x - np.cross(w, rho)
+    a_p = a_x - np.cross(alpha, rho) - np.cross(w, np.cross(w, rho))
+    v_lin = np.einsum("fji,fj->fi", R, v_p)
+    a_lin = np.einsum("fji,fj->fi", R, a_p) - np.cross(w_b, v_lin)
+    at = np.ones(F, dtype=bool) if frames is None else np.asarray(frames, dtype=bool)
+    V[at, root_v:root_v + 3] = v_lin[at]
+    A[at, root_v:root_v + 3] = a_lin[at]
+
+
+def motion_derivatives(kin: KinematicModel, Q: np.ndarray, fps: float, root_q: int = -1, root_v: int = -1,
+                       at_com: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities and accelerations (module docstring); the free root's linear rows at the CoM on ``at_com``.
+
+    Args:
+        kin: The kinematic model.
+        Q: (F, nq) configurations.
+        fps: Frames per second, 1/s.
+        root_q: First ``q`` index of the free root (-1: none).
+        root_v: First ``v`` index of the free root (-1: none).
+        at_com: (F,) frames whose root rows are taken at the CoM (default all when the root is given).
+    """
+    Q = np.asarray(Q, dtype=float)
+    V, A = differences_from_steps(tangent_steps(kin, Q), fps)
+    if root_v >= 0 and Q.shape[0] >= 3 and (at_com is None or np.any(at_com)):
+        root_at_com(kin, Q, V, A, fps, root_q, root_v, at_com)
     return V, A
 
 

@@ -34,6 +34,9 @@ class OptimizeOptions:
         projection_stiffness: None: the position projection uses the kinetic metric ``M``; a number ``c``
             uses ``diag(M) + c`` instead (see :mod:`.projection`).
         dynamics: ``"hybrid"`` or ``"forward"`` (see :mod:`.correction`).
+        torque_margin: The passes clip the joint torques at ``(1 - margin)`` of their limits (relative,
+            >= 0): the relaxation approaches a limit geometrically and stops once the correction is
+            below epsilon, so aiming a little inside ends inside.
         max_step: Trust region: the largest change of one coordinate in one pass (m or rad).
         distribution: Contact-force distribution weights.
         residual_tolerance_force_N: Largest root residual force a frame may keep to count as feasible;
@@ -55,6 +58,7 @@ class OptimizeOptions:
     excess_weight: float = 3.0
     projection_stiffness: float | None = None
     dynamics: str = "hybrid"
+    torque_margin: float = 1e-3
     max_step: float = 0.05
     distribution: DistributionSettings = field(default_factory=DistributionSettings)
     residual_tolerance_force_N: float | None = None

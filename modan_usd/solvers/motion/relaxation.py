@@ -23,6 +23,7 @@ from modan_usd.solvers.motion.integration import HeldIntegrator
 from modan_usd.solvers.motion.joint_ranges import clamp_to_ranges
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
+from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order, take
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
@@ -46,6 +47,19 @@ def adjoint(R: np.ndarray) -> np.ndarray:
     Ad[:, :3, :3] = R
     Ad[:, 3:, 3:] = R
     return Ad
+
+
+def com_shift(rho: np.ndarray) -> np.ndarray:
+    """(F, 6, 6) ``S = [[I, [rho]x], [0, I]]``: a point's move and a turn about it, as the root origin's.
+
+    A move ``u_lin`` of the point at ``rho`` (F, 3, world) from the root origin and a turn ``u_ang`` about
+    it move the origin by ``u_lin + rho x u_ang`` and turn it the same.
+    """
+    S = np.tile(np.eye(6), (rho.shape[0], 1, 1))
+    S[:, 0, 4], S[:, 0, 5] = -rho[:, 2], rho[:, 1]
+    S[:, 1, 3], S[:, 1, 5] = rho[:, 2], -rho[:, 0]
+    S[:, 2, 3], S[:, 2, 4] = -rho[:, 1], rho[:, 0]
+    return S
 
 
 def _rms_norm(x: np.ndarray) -> float:
@@ -103,9 +117,11 @@ class Relaxation:
         self.integrator = HeldIntegrator(self.held, smallest=options.joint_proximity)
         self.joint_weights = np.where(self.held, options.held_weight, 1.0)
         self.in_contact = contacts.active.any(axis=1)
+        self.segments = segments(self.free, self.in_contact)
         # passes use the single weighted limit solve (smooth in the motion, fast); the final evaluation
         # (and compute_metrics) also moves the limit rows' aims until no joint is over (friction._limit_rows)
-        self.evaluator = Evaluator(kin, layout, contacts, replace(options.distribution, limit_updates=0))
+        self.evaluator = Evaluator(kin, layout, contacts, replace(options.distribution, limit_updates=0),
+                                   options.torque_margin)
         self.final_evaluator = Evaluator(kin, layout, contacts, options.distribution)
         self.on_ground = ground_points(contacts.points)
         self.targets = planted_targets(contacts, contact_positions(kin, Q, contacts.points), motion.key_mask,
@@ -147,7 +163,11 @@ class Relaxation:
         F, h, w = self.Q.shape[0], self.h, self.evaluator.weights
         reg = opt.distribution.regularization
         Ad = adjoint(sw.R_root)
-        AdT = Ad.transpose(0, 2, 1)
+        # the step moves the point of the root frame at the centre of mass and turns the root about it
+        # (the root's finite differences are taken there, see finite_differences.root_at_com): the root
+        # origin's change is ``S u``, ``S = [[I, [rho]x], [0, I]]``, ``rho`` the CoM seen from the origin
+        S = com_shift((sw.com - sw.p_root) * self.evaluator.flight[:, None])
+        AdT = Ad.transpose(0, 2, 1) @ S
         M_rr = sw.M[:, root, root]
         WM = Ad @ (w[:, None] * M_rr) @ AdT
         G = Ad @ root_sensitivity(M_rr, dist.root_columns, dist.free_sets, w, reg) @ AdT
@@ -170,8 +190,9 @@ class Relaxation:
             rows_r.append(x)
         gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 1e-3)
         proximity = np.sqrt(gamma) / (h * h) * WM
-        return root_step(np.concatenate(rows_G, axis=1), np.concatenate(rows_r, axis=1), self.held, h,
-                         proximity=proximity)
+        u = root_step(np.concatenate(rows_G, axis=1), np.concatenate(rows_r, axis=1), self.held, h,
+                      proximity=proximity)
+        return (S @ u[..., None])[..., 0]
 
     # ----------------------------------------------------------------- applying a step
 
@@ -215,13 +236,42 @@ class Relaxation:
             return PassOutcome(None, diverged=True)
         if corr < eps:
             return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
+        # every segment of free frames backtracks on its own window of the merit (see :mod:`.line_search`)
+        seg = self.segments
+        search = Backtracking(seg.count, opt.line_search_steps)
+        base = self.k * dx_full
+        parts = (~self.joints, self.joints)
+        caps = []
+        for part in parts:
+            biggest = float(np.abs(base[:, part]).max(initial=0.0))
+            caps.append(opt.max_step / biggest if biggest > opt.max_step else np.inf)
+        now = seg.windows(frame_merits(ev, self.ell, opt.excess_weight))
+        while True:
+            factors = search.factors
+            step = base.copy()
+            for j, part in enumerate(parts):
+                step[:, part] *= np.minimum(seg.per_frame(factors[:, j]), caps[j])[:, None]
+            Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)))
+            if np.all(np.isfinite(Q_try)):
+                ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot)
+                phi_try = merit(ev_try, self.ell, opt.excess_weight)
+                ok = seg.windows(frame_merits(ev_try, self.ell, opt.excess_weight)) < now
+            else:
+                phi_try, ok = np.inf, np.zeros(seg.count, dtype=bool)
+            if phi_try < self.phi and (search.decided | ok).all() and factors.any():
+                record = self._record(it, corr, float(factors[:, 0].max()) * self.k, projector.rows.worst_m)
+                self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
+                self.locked = clamped
+                return PassOutcome(record)
+            if search.decided.all():
+                break
+            search.update(ok)
+        # no combination of segment steps lowered the merit: the plain global search (one factor for all)
         alpha = 1.0
         for _ in range(opt.line_search_steps + 1):
-            step = alpha * self.k * dx_full
-            for part in (~self.joints, self.joints):
-                biggest = float(np.abs(step[:, part]).max(initial=0.0))
-                if biggest > opt.max_step:
-                    step[:, part] *= opt.max_step / biggest
+            step = base.copy()
+            for j, part in enumerate(parts):
+                step[:, part] *= min(alpha, caps[j])
             Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)))
             if np.all(np.isfinite(Q_try)):
                 ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot)
@@ -241,23 +291,43 @@ class Relaxation:
 
     # ----------------------------------------------------------------- contacts and the end
 
-    def polish(self, Q: np.ndarray) -> np.ndarray:
-        """Repeat the contact projection and the range clamp until the contacts hold."""
+    def polish(self, Q: np.ndarray, *, lock: bool = False) -> np.ndarray:
+        """Repeat the contact projection and the range clamp until the contacts hold.
+
+        Args:
+            Q: (F, nq) configurations.
+            lock: Lock the joints the clamp stopped at a range limit out of the next projections (the
+                final polish: a foot whose ankle is at its limit is then put flat by the knee and hip).
+                Such a repair can be near-singular, so each frame's step is then scaled to at most
+                ``max_step`` per coordinate. Without it every projection may use every joint.
+
+        Returns:
+            The configurations with the smallest contact error seen.
+        """
         zeros = np.zeros((Q.shape[0], self.kin.nv))
         locked = np.zeros_like(zeros, dtype=bool)
-        for _ in range(self.options.polish_steps):
+        best = (np.inf, Q)
+        for step in range(self.options.polish_steps + 1):
             sw = self.evaluator.workspace.sweep(Q, zeros, zeros)
             projector = self._projector(sw, locked)
-            if projector.rows.worst_m <= self.options.contact_tolerance_m:
+            worst = projector.rows.worst_m
+            if worst < best[0]:
+                best = (worst, Q)
+            if worst <= self.options.contact_tolerance_m or step == self.options.polish_steps:
                 break
-            Q, clamped = self._integrate(Q, projector.apply(zeros.copy()))
-            locked |= clamped
-        self.locked = locked
-        return Q
+            dx = projector.apply(zeros.copy())
+            if lock:
+                biggest = np.abs(dx).max(axis=1, initial=0.0)
+                dx *= np.minimum(1.0, self.options.max_step / np.maximum(biggest, 1e-300))[:, None]
+            Q, clamped = self._integrate(Q, dx)
+            if lock:
+                locked |= clamped
+        self.locked = np.zeros_like(locked)
+        return best[1]
 
     def finish(self) -> Evaluation:
         """Polish the current motion and evaluate it."""
-        self.Q = self.polish(self.Q)
+        self.Q = self.polish(self.Q, lock=True)
         self.final_evaluator._free = self.evaluator._free
         self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
         return self.ev

@@ -1,0 +1,117 @@
+"""The line search of a pass, segment by segment.
+
+The merit of a motion is a sum over frames,
+
+    phi = sum_i m_i,   m_i = |F_i|^2 + |T_i / l|^2 + |w x_i / l|^2,
+
+and ``m_i`` depends only on frames ``i - 1, i, i + 1`` (the central finite
+differences; the contact distribution, the projection and the range clamp
+are per frame). A step's frames therefore split into *segments* that are
+nearly independent: the runs of free frames between held frames (kept keys)
+and between changes of contact state (stance and flight). A step that is
+good for a flight and bad for a landing should not be halved everywhere: each
+segment backtracks on its own window ``m_{a-1} + ... + m_b`` (its frames ``a..b-1``
+and one frame on each side) through its candidate factors (:class:`Backtracking`)
+until its window's merit decreases, or drops its step after the last. The
+pass accepts the combination once every segment is decided and the total
+merit decreases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from modan_usd.solvers.motion.evaluation import Evaluation
+
+
+def frame_merits(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> np.ndarray:
+    """(F,) ``m_i = |F_i|^2 + |T_i / l|^2 + |w x_i / l|^2``, N^2 (their sum is the merit)."""
+    res = ev.root_residual
+    return (
+        np.sum(res[:, :3] ** 2, axis=1)
+        + np.sum(res[:, 3:] ** 2, axis=1) / length_scale_m**2
+        + np.sum(ev.torque_excess**2, axis=1) * (excess_weight / length_scale_m) ** 2
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """Runs of free frames that backtrack on their own.
+
+    Attributes:
+        index: (F,) segment of each frame, -1 for held frames.
+        low: (S,) first frame of each segment's merit window.
+        high: (S,) one past its last frame.
+    """
+
+    index: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of segments."""
+        return int(self.low.size)
+
+    def windows(self, m: np.ndarray) -> np.ndarray:
+        """(S,) sum of the frame merits ``m`` (F,) over each segment's window."""
+        cs = np.concatenate([[0.0], np.cumsum(m)])
+        return cs[self.high] - cs[self.low]
+
+    def per_frame(self, factors: np.ndarray) -> np.ndarray:
+        """(F,) each frame's segment factor (0 on held frames)."""
+        return np.where(self.index >= 0, factors[np.maximum(self.index, 0)], 0.0)
+
+
+def segments(free: np.ndarray, in_contact: np.ndarray) -> Segments:
+    """Split the free frames at held frames and where the contact state changes.
+
+    Args:
+        free: (F,) frames the optimization may change.
+        in_contact: (F,) frames with an active contact.
+
+    Returns:
+        The segments; each window reaches one frame beyond its run on each side.
+    """
+    free = np.asarray(free, dtype=bool)
+    F = free.size
+    joined = free[:-1] & free[1:] & (in_contact[1:] == in_contact[:-1])  # frame i and i + 1 in one run
+    starts = free & ~np.concatenate([[False], joined])
+    ends = free & ~np.concatenate([joined, [False]])
+    index = np.where(free, np.cumsum(starts) - 1, -1)
+    first, last = np.flatnonzero(starts), np.flatnonzero(ends)
+    return Segments(index, np.maximum(first - 1, 0), np.minimum(last + 2, F))
+
+
+class Backtracking:
+    """Each segment's step factors ``(a_root, a_joints)``, tried in order until its window's merit drops.
+
+    The candidates are ``(1, 1), (1, 0), (1/2, 1/2), (1/2, 0), ...`` down to ``2^-n``, then ``(0, 0)``
+    (the segment keeps its frames): the joints' part of a step (the torque-limit correction of
+    :mod:`.correction`) is computed with the root's held fixed and can undo the root's gain, so a
+    segment first drops it before halving.
+    """
+
+    def __init__(self, count: int, halvings: int) -> None:
+        """Start every one of ``count`` segments at its first candidate; ``halvings`` is ``n``."""
+        scales = 0.5 ** np.arange(halvings + 1)
+        self.candidates = np.concatenate(
+            [np.stack([scales, scales], 1), np.stack([scales, 0 * scales], 1)], axis=1
+        ).reshape(-1, 2)
+        self.candidates = np.vstack([self.candidates, [0.0, 0.0]])
+        self.at = np.zeros(count, dtype=int)
+        self.decided = np.zeros(count, dtype=bool)
+
+    @property
+    def factors(self) -> np.ndarray:
+        """(S, 2) current ``(a_root, a_joints)`` of every segment."""
+        return self.candidates[self.at]
+
+    def update(self, ok: np.ndarray) -> None:
+        """Undecided segments that improved are decided; the others move to their next candidate."""
+        self.decided |= ok
+        worse = ~self.decided
+        self.at[worse] += 1
+        self.decided |= self.at == len(self.candidates) - 1

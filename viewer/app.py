@@ -22,7 +22,8 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
 from modan_usd.errors import ModanError
-from modan_usd_viewer import edit_panels, panels, picking, plots, script, span_layers
+from modan_usd_viewer import edit_panels, gizmo_panel, panels, picking, plots, script, span_layers
+from modan_usd_viewer.gizmo import GizmoController
 from modan_usd_viewer.jobs import JobRunner, MotionOutcome, apply_outcome, interpolate_job, optimize_job
 from modan_usd_viewer.state import Document, PinPriority, PoseDrag, ViewerState, advance_time, point_on_view_plane
 from modan_usd_viewer.viewport import EditableScene, Viewport, local_transforms_of_q, skeleton_of
@@ -61,6 +62,7 @@ class App:
         self.ctx: Any = None
         self.viewport: Any = None
         self.drag: PoseDrag | None = None
+        self.drag_source = "mouse"  # or "gizmo": who moves the drag's target
         self.grab_m = np.zeros(3)
         self.mouse_mode: str | None = None
         self.live_q: np.ndarray | None = None
@@ -87,6 +89,7 @@ class App:
                 self.state.pins.add(pin.link)
                 self.state.pin_priorities[pin.link] = PinPriority(pin.level, pin.importance)
         self._build_scene()
+        self.gizmo = GizmoController(self)
         self.save_as_open, self.save_as_error = False, ""
         self.save_as_path = ""
         if doc.read_only:
@@ -204,6 +207,7 @@ class App:
             s.time = rec.snap(s.time)
         q0 = self.doc.current_q(s.time)
         self.drag = PoseDrag(self.doc.kin, q0, link, s.pins, priorities=s.pin_priorities)
+        self.drag_source = "mouse"
         w, h = self.viewport.size
         self.grab_m = point_on_view_plane(camera, w, h, x, y, self.drag.start_m)
         self.live_q = q0
@@ -540,6 +544,7 @@ class App:
         last = self.frames is not None and s.frame + 1 >= self.frames
         self.poll_jobs(wait_s=300.0 if last else 0.0)  # test mode: the last frame waits for a running job
         panels.handle_keys(self)
+        gizmo_panel.begin_frame()
         self._autosave_tick()
         avail = imgui.get_content_region_avail()
         view_w, view_h = avail.x - SIDE_WIDTH - 8, avail.y - TIMELINE_HEIGHT
@@ -554,6 +559,8 @@ class App:
             panels.recording_panel(self)
         if imgui.collapsing_header("Pins", imgui.TreeNodeFlags_.default_open):
             edit_panels.pins_panel(self)
+        if imgui.collapsing_header("Gizmo"):
+            gizmo_panel.controls(self)
         if imgui.collapsing_header("Attributes", imgui.TreeNodeFlags_.default_open):
             panels.attribute_panel(self)
         if imgui.collapsing_header("Motion", imgui.TreeNodeFlags_.default_open):

@@ -13,7 +13,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from modan_usd.errors import ModanError
-from modan_usd_viewer import edit_panels
+from modan_usd_viewer import edit_panels, gizmo_panel
 from modan_usd_viewer.attributes import KIND_COLORS, AttributeRow, editor_rows
 from modan_usd_viewer.camera import project
 from modan_usd_viewer.state import point_on_view_plane, step_frame
@@ -61,6 +61,8 @@ def viewport_panel(app: App, width: float, height: float) -> None:
     elif not hovered and app.drag is None:
         state.hover = None
     _markers(app, camera, origin, w, h)
+    if gizmo_panel.overlay(app, camera, origin, w, h):  # the gizmo has the mouse: no pick, orbit or link drag
+        return
     if clicked:
         if state.hover is not None:
             state.selection = state.hover
@@ -73,7 +75,7 @@ def viewport_panel(app: App, width: float, height: float) -> None:
     if hovered and io.mouse_wheel:
         state.camera.zoom(io.mouse_wheel)
     dx, dy = io.mouse_delta.x, io.mouse_delta.y
-    if app.drag is not None:
+    if app.drag is not None and app.drag_source == "mouse":
         if imgui.is_mouse_down(imgui.MouseButton_.left):
             app.drag_to(point_on_view_plane(camera, w, h, mx, my, app.drag.start_m) - app.grab_m,
                         moved=bool(dx or dy))
@@ -368,6 +370,8 @@ def handle_keys(app: App) -> None:
         s.recording = not s.recording
     if imgui.is_key_pressed(imgui.Key.m, False) and not io.key_ctrl:
         app.mute_span()
+    if imgui.is_key_pressed(imgui.Key.t, False) and not io.key_ctrl:
+        app.gizmo.cycle()
     if imgui.is_key_pressed(imgui.Key.g, False) and not io.key_ctrl:
         app.drop_key() if app.key_grab is not None else app.grab_key()
     if imgui.is_key_pressed(imgui.Key.escape, False) and app.key_grab is not None:

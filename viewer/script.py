@@ -5,7 +5,9 @@ mode*). Input events go through ImGui's io before the frame (no timing
 races): ``{"mouse_to_link": NAME}``, ``{"mouse_to_widget": ID}`` (a widget
 drawn last frame: an attribute field ``modan:mass``, its Revert button
 ``revert:modan:mass``, or any id in ``App.widget_rects``), ``{"mouse_to":
-[x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"press": BUTTON}``, ``{"release":
+[x, y]}``, ``{"mouse_by": [dx, dy]}``, ``{"mouse_to_gizmo": "x"}`` (onto the
+gizmo's x translate handle), ``{"mouse_along_gizmo": ["x", px]}`` (px along
+that axis on screen), ``{"press": BUTTON}``, ``{"release":
 BUTTON}``, ``{"key": "p"}`` (down this frame, up the next; ``"shift+k"``,
 ``"ctrl+s"`` hold the modifier too) and ``{"text": "4.5"}``. Actions call the app directly:
 ``{"action": NAME, ...}`` with the names of :data:`ACTIONS`.
@@ -56,6 +58,8 @@ ACTIONS: dict[str, Any] = {
     "set_attribute": lambda app, e: app.set_attribute(str(e["link"]), str(e["attr"]), e["value"]),
     "revert_attribute": lambda app, e: app.revert_attribute(str(e["link"]), str(e["attr"])),
     "mute": _mute,
+    "gizmo": lambda app, e: app.gizmo.set_mode(str(e.get("mode", "translate"))),
+    "move_link": lambda app, e: app.gizmo.move_link_to(str(e["link"]), e["to"], e.get("rotation_deg")),
     "save_as": lambda app, e: app.save_as(str(e["path"])),
     "restore_autosave": lambda app, e: app.restore_autosave(),
     "discard_autosave": lambda app, e: app.discard_autosave(),
@@ -109,6 +113,12 @@ def replay(app: App) -> None:
         if "mouse_to_widget" in event:
             x0, y0, x1, y1 = app.widget_rects[str(event["mouse_to_widget"])]
             app._mouse = (0.5 * (x0 + x1), 0.5 * (y0 + y1))
+        if "mouse_to_gizmo" in event:
+            app._mouse = app.gizmo.handle_px(str(event["mouse_to_gizmo"]))
+        if "mouse_along_gizmo" in event:
+            axis, px = event["mouse_along_gizmo"]
+            step = app.gizmo.direction_px(str(axis)) * float(px)
+            app._mouse = (app._mouse[0] + float(step[0]), app._mouse[1] + float(step[1]))
         if "mouse_by" in event:
             app._mouse = (app._mouse[0] + float(event["mouse_by"][0]), app._mouse[1] + float(event["mouse_by"][1]))
         io.add_mouse_pos_event(*app._mouse)

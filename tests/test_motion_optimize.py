@@ -34,9 +34,9 @@ FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
 KNOWN = {
-    ("backflip", "keep", "torque"): "backflip: 26 (frame, joint) torques over their limits (spine, hips, "
+    ("backflip", "keep", "torque"): "backflip: 20 (frame, joint) torques over their limits (spine, hips, "
                                     "shoulders, toes at the push, take-off and tuck keys)",
-    ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 1.18 m/s^2",
+    ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 1.42 m/s^2",
 }
 
 

@@ -110,8 +110,17 @@ class Backtracking:
         return self.candidates[self.at]
 
     def update(self, ok: np.ndarray) -> None:
-        """Undecided segments that improved are decided; the others move to their next candidate."""
-        self.decided |= ok
-        worse = ~self.decided
+        """Segments whose window did not improve in the combination just tried move to their next candidate.
+
+        A segment is decided while its window improves; one that stops improving when its neighbours
+        change (the windows share the frames at their ends) moves on again. Each segment only moves
+        forward, so the search ends.
+        """
+        worse = ~ok & ~self.dropped
         self.at[worse] += 1
-        self.decided |= self.at == len(self.candidates) - 1
+        self.decided = ok | self.dropped
+
+    @property
+    def dropped(self) -> np.ndarray:
+        """(S,) segments at their last candidate (no step)."""
+        return self.at == len(self.candidates) - 1

@@ -258,14 +258,15 @@ class Relaxation:
                 ok = seg.windows(frame_merits(ev_try, self.ell, opt.excess_weight)) < now
             else:
                 phi_try, ok = np.inf, np.zeros(seg.count, dtype=bool)
-            if phi_try < self.phi and (search.decided | ok).all() and factors.any():
+            if phi_try < self.phi and (ok | search.dropped).all() and factors.any():
                 record = self._record(it, corr, float(factors[:, 0].max()) * self.k, projector.rows.worst_m)
                 self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
                 self.locked = clamped
                 return PassOutcome(record)
-            if search.decided.all():
-                break
+            previous = search.at.copy()
             search.update(ok)
+            if (search.at == previous).all():  # nothing moved: the same combination again
+                break
         # no combination of segment steps lowered the merit: the plain global search (one factor for all)
         alpha = 1.0
         for _ in range(opt.line_search_steps + 1):

@@ -22,7 +22,7 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
 from modan_usd.errors import ModanError
-from modan_usd_viewer import edit_panels, gizmo_panel, panels, picking, plots, script, span_layers
+from modan_usd_viewer import backdrop, edit_panels, gizmo_panel, panels, picking, plots, script, span_layers
 from modan_usd_viewer.gizmo import GizmoController
 from modan_usd_viewer.jobs import JobRunner, MotionOutcome, apply_outcome, interpolate_job, optimize_job
 from modan_usd_viewer.state import Document, PinPriority, PoseDrag, ViewerState, advance_time, point_on_view_plane
@@ -538,6 +538,8 @@ class App:
     def gui(self) -> None:
         """One frame of every panel."""
         s = self.state
+        if s.frame == 0:
+            backdrop.make_windows_see_through()  # hello_imgui applies its theme after post_init
         dt = FIXED_DT_S if self.frames is not None else imgui.get_io().delta_time
         if s.playing:
             s.time, s.playing = advance_time(s.time, dt, s.fps, s.start, s.end, s.loop)
@@ -634,6 +636,7 @@ class App:
         rp.callbacks.post_init = self.post_init
         rp.callbacks.show_gui = self.gui
         rp.callbacks.before_swap = self.before_swap
+        rp.callbacks.custom_background = backdrop.clear
         rp.callbacks.before_exit = self.before_exit
         if self.script:
             rp.callbacks.pre_new_frame = self._pre_new_frame

@@ -13,7 +13,7 @@ import numpy as np
 from imgui_bundle import imgui
 
 from modan_usd.errors import ModanError
-from modan_usd_viewer import edit_panels, gizmo_panel
+from modan_usd_viewer import backdrop, edit_panels, gizmo_panel
 from modan_usd_viewer.attributes import KIND_COLORS, AttributeRow, editor_rows
 from modan_usd_viewer.camera import project
 from modan_usd_viewer.state import point_on_view_plane, step_frame
@@ -44,16 +44,19 @@ def viewport_panel(app: App, width: float, height: float) -> None:
     w, h = app.viewport.size
     camera = state.camera.camera(w / h)
     app.update_live_pose()
-    app.viewport.draw(app.scene, camera, state.time, ids=app.drag is None)
-    app.ctx.screen.use()
+    app.viewport.draw(app.scene, camera, state.time, ids=False)  # the id pass only while hovered (below)
     origin = imgui.get_cursor_screen_pos()
     app.view_origin = (origin.x, origin.y)
-    imgui.image(imgui.ImTextureRef(app.viewport.texture.glo), imgui.ImVec2(w, h))
+    backdrop.blit(app.viewport.renderer.srgb.fbo, (origin.x, origin.y, w, h))  # this frame's image, under ImGui
+    app.ctx.screen.use()
+    imgui.dummy(imgui.ImVec2(w, h))  # the viewport's place and hover rectangle
     hovered = imgui.is_item_hovered()
     io = imgui.get_io()
     mx, my = io.mouse_pos.x - origin.x, io.mouse_pos.y - origin.y
     clicked = hovered and imgui.is_mouse_clicked(imgui.MouseButton_.left)
     if app.drag is None and hovered:
+        app.viewport.ensure_ids()
+        app.ctx.screen.use()
         last = state.hover
         state.hover = app.link_of_id(app.viewport.pick(mx, my, radius=CLICK_RADIUS_PX if clicked else 3))
         if clicked and state.hover is None and not (io.mouse_delta.x or io.mouse_delta.y):
@@ -344,7 +347,7 @@ def status_line(app: App) -> None:
 def handle_keys(app: App) -> None:
     """The keys: Space, arrows, P, R, M (mute the last span), G (grab/drop a key), F, K, Ctrl+Z/Y/S (docs/viewer.md)."""
     io = imgui.get_io()
-    if io.want_text_input:
+    if io.want_text_input or app.autosave_offer or app.save_as_open:  # typing, or a modal is asking
         return
     s = app.state
     if imgui.is_key_pressed(imgui.Key.space):

@@ -82,6 +82,7 @@ def link_pixel(app: App, link: str) -> tuple[float, float]:
         LookupError: When the link shows no pixel in the viewport.
     """
     j = app.joint_of_link.get(link)
+    app.viewport.ensure_ids()
     w, h = app.viewport.size
     ids = np.frombuffer(app.viewport.id_fbo.read(components=1, dtype="u4"), dtype=np.uint32).reshape(h, w)
     rows, cols = np.nonzero(ids == picking.encode(app.skeleton, j)) if j is not None else ((), ())

@@ -177,11 +177,23 @@ class Viewport:
         self._scene = scene
 
     def draw(self, scene: Scene, camera: Camera, time: float, *, ids: bool = True) -> None:
-        """Render the colour image (and the id buffer) of an instant."""
+        """Render the colour image of an instant (and its id buffer; with ``ids=False`` only on demand)."""
         assert self.renderer is not None
         self.renderer.draw(scene, camera, time, srgb=True)
+        self._last_view: tuple[Scene, Camera, float] | None = (scene, camera, time)
+        self._ids_fresh = False
         if ids:
             self.draw_ids(scene, camera, time)
+
+    def ensure_ids(self) -> None:
+        """Draw the id buffer of the last :meth:`draw` unless it is drawn already (picking needs it).
+
+        The id pass costs about as much as the colour pass on llvmpipe, so the viewer draws it only
+        while the mouse is over the viewport (and for scripted ``mouse_to_link``).
+        """
+        view = getattr(self, "_last_view", None)
+        if view is not None and not getattr(self, "_ids_fresh", False):
+            self.draw_ids(*view)
 
     def draw_ids(self, scene: Scene, camera: Camera, time: float) -> None:
         """Draw dominant-joint ids into the integer target (background 0)."""
@@ -206,6 +218,7 @@ class Viewport:
             gpu.palette.use(0)
             set_uniform(self.id_prog, "u_palette", 0)
             vao.render(moderngl.TRIANGLES)
+        self._ids_fresh = True
 
     def read_ids(self, x: float, y: float, radius: int = 3) -> np.ndarray:
         """The (2r+1, 2r+1) id window around pixel ``(x, y)`` (top row first; outside: 0)."""

@@ -1,10 +1,12 @@
 """Viewer frame rate at 1280x720 under Xvfb with the IK on every mouse move (issue 7).
 
-Runs ``modan view`` twice on the 54-DOF humanoid with a script that pins both
-feet and then drags the right hand in a circle on every frame (one IK solve
-per frame), once for a short and once for a long run; the difference of the
-wall times over the difference of the frame counts is the time per frame
-without start-up. A third pair records while playing.
+Runs ``modan view`` twice on the 54-DOF humanoid (a 96-frame walk) with a
+script that pins both feet and then drags the right hand back and forth on
+every frame (one IK solve per frame), once for a short and once for a long
+run; the difference of the wall times over the difference of the frame
+counts is the time per frame without start-up. A second pair turns Record
+and Play on before the press, so the drag records one IK solve per played
+frame (pins on their base-motion places, posture towards the base pose).
 
 Run: ``python tests/benchmarks/bench_viewer.py`` or ``modan bench viewer``.
 """
@@ -22,18 +24,20 @@ from pathlib import Path
 
 
 def _stage(folder: Path) -> Path:
-    path = folder / "h54.usda"
-    subprocess.run([sys.executable, "-m", "modan_usd.cli.main", "new", "--dof", "54", "-o", str(path)], check=True,
-                   capture_output=True)
-    return path
+    """The 54-DOF humanoid with a 96-frame walk (24 time codes per second), so a recording has playback."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from test_render_support import humanoid_stage, save
+
+    stage, _ = humanoid_stage(54, frames=96)
+    return save(stage, folder / "h54.usda")
 
 
 def _script(frames: int, record: bool) -> list[dict]:
     events: list[dict] = [{"at": 3, "mouse_to_link": "LeftFoot"}, {"at": 4, "key": "p"},
-                          {"at": 6, "mouse_to_link": "RightFoot"}, {"at": 7, "key": "p"},
-                          {"at": 9, "mouse_to_link": "RightHand"}, {"at": 10, "press": 0}]
-    if record:
-        events += [{"at": 11, "action": "record"}, {"at": 11, "action": "play"}]
+                          {"at": 6, "mouse_to_link": "RightFoot"}, {"at": 7, "key": "p"}]
+    if record:  # Record and Play before the press: the drag records one IK solve per played frame
+        events += [{"at": 8, "action": "record"}, {"at": 8, "action": "play"}]
+    events += [{"at": 9, "mouse_to_link": "RightHand"}, {"at": 10, "press": 0}]
     for f in range(12, frames - 2):
         step = 6 if (f // 20) % 2 == 0 else -6
         events.append({"at": f, "mouse_by": [step, step // 2]})
@@ -45,7 +49,8 @@ def _run(stage: Path, frames: int, record: bool, folder: Path) -> float:
     script = folder / f"s{frames}{record}.json"
     script.write_text(json.dumps(_script(frames, record)))
     cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24", sys.executable, "-m", "modan_usd.cli.main", "view",
-           str(stage), "--frames", str(frames), "--script", str(script), "--layer", str(folder / "rec.usda")]
+           str(stage), "--frames", str(frames), "--script", str(script), "--layer", str(folder / "rec.usda"),
+           "--autosave", "discard"]  # each run leaves an autosave (nothing is saved): no modal on the next
     start = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True, timeout=600)
     return time.perf_counter() - start

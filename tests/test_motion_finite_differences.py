@@ -11,7 +11,7 @@ from motions import humanoid
 from scipy.spatial.transform import Rotation
 
 from modan_usd.errors import InputError
-from modan_usd.solvers.motion.finite_differences import point_derivatives, velocities_accelerations
+from modan_usd.solvers.motion.finite_differences import motion_derivatives, point_derivatives, velocities_accelerations
 from modan_usd.solvers.motion.layout import joint_layout
 
 FPS = 60.0
@@ -38,10 +38,29 @@ def test_constant_joint_rates_are_exact(kin):
     np.testing.assert_allclose(A, 0.0, atol=1e-6)
 
 
+def test_moving_joints_in_flight_keep_the_centre_of_mass_on_its_differences(kin):
+    """Joints swinging while the body flies: RNEA's CoM velocity and acceleration equal the central
+    differences of the CoM positions on every inner frame."""
+    t = np.arange(15) / 30.0
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=kin.nv) * 2.0
+    v[:6] = [0.3, 2.0, 0.1, -6.0, 0.5, 0.2]
+    Q = np.array([pin.integrate(kin.model, pin.neutral(kin.model), v * ti) for ti in t])
+    layout = joint_layout(kin)
+    V, A = motion_derivatives(kin, Q, 30.0, layout.root_q, layout.root_v)
+    data = kin.create_data()
+    C = np.array([pin.centerOfMass(kin.model, data, q) for q in Q])
+    for i in range(1, t.size - 1):
+        pin.centerOfMass(kin.model, data, Q[i], V[i], A[i])
+        np.testing.assert_allclose(data.vcom[0], (C[i + 1] - C[i - 1]) * 15.0, atol=1e-9)
+        np.testing.assert_allclose(data.acom[0], (C[i + 1] - 2 * C[i] + C[i - 1]) * 900.0, atol=1e-7)
+
+
 def test_spinning_rigid_body_in_free_fall_has_the_centre_of_mass_falling_with_g(kin):
     """A rigid body turning at 12 rad/s about a fixed axis with its CoM on a parabola (a tucked somersault):
-    the root's rows make the implied CoM acceleration exactly g and its velocity the parabola's, whatever
-    the spin (the SE(3) screw differences would report tens of newtons of ghost force here)."""
+    the root's rows at the CoM (the optimizer's flight frames) make the implied CoM acceleration exactly g
+    and its velocity the parabola's, whatever the spin (the SE(3) screw differences of
+    ``velocities_accelerations`` would report tens of newtons of ghost force here)."""
     t = np.arange(20) / 30.0
     q0 = pin.neutral(kin.model)
     data = kin.create_data()
@@ -51,7 +70,8 @@ def test_spinning_rigid_body_in_free_fall_has_the_centre_of_mass_falling_with_g(
         Q[i, 3:7] = Rotation.from_rotvec([-12.0 * ti, 0.0, 0.0]).as_quat()
         Q[i, :3] = 0.0
         Q[i, :3] = c_target[i] - pin.centerOfMass(kin.model, data, Q[i])
-    V, A = velocities_accelerations(kin, Q, 30.0)
+    layout = joint_layout(kin)
+    V, A = motion_derivatives(kin, Q, 30.0, layout.root_q, layout.root_v)
     for i in range(1, t.size - 1):
         pin.centerOfMass(kin.model, data, Q[i], V[i], A[i])
         np.testing.assert_allclose(data.acom[0], [0.0, -9.81, 0.0], atol=1e-8)

@@ -34,9 +34,12 @@ FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
 KNOWN = {
-    ("backflip", "keep", "torque"): "backflip: 20 (frame, joint) torques over their limits (spine, hips, "
-                                    "shoulders, toes at the push, take-off and tuck keys)",
-    ("backflip", "keep", "flight"): "backflip: flight CoM vertical acceleration off g by 1.42 m/s^2",
+    ("backflip", "keep", "torque"): "backflip: 18 (frame, joint) torques over their limits (lumbar spine in the push, "
+                                    "crouches and at take-off; shoulders and toes at take-off)",
+    # 0.21 m/s^2 on this machine after 100 passes, but 1.2 m/s^2 when the start moves by 1e-9 m (the run then
+    # stalls at 17 passes): not a dependable pass
+    ("backflip", "keep", "flight"): "backflip: flight CoM acceleration off g by 0.21 m/s^2 here, 1.2 under a 1e-9 m "
+                                    "perturbation of the start",
 }
 
 

@@ -28,7 +28,12 @@ treat a body spinning at ``w`` with a ballistic centre of mass as accelerated
 (by about ``(w h)^2`` of its centripetal term: 37 N on a 70 kg tuck turning at
 12 rad/s at 30 fps); with these rows a rigid body's implied centre-of-mass
 acceleration is exactly the central second difference of its CoM positions,
-the one the flight metric measures, whatever its spin.
+the one the flight metric measures, whatever its spin. With moving joints
+the CoM also moves in the root frame and RNEA's implied CoM velocity and
+acceleration (``pin.centerOfMass(q, v, a)``) differ a little from the CoM's
+own differences; a translation of the root shifts both by itself, so the
+root's linear rows then take up the difference exactly:
+``v_lin += R_i^T (c'_FD - c'_RNEA)``, then ``a_lin += R_i^T (c''_FD - c''_RNEA)``.
 """
 
 from __future__ import annotations
@@ -39,7 +44,6 @@ from scipy.spatial.transform import Rotation
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.errors import InputError
-from modan_usd.solvers.motion.layout import joint_layout
 
 
 def tangent_steps(kin: KinematicModel, Q: np.ndarray) -> np.ndarray:
@@ -61,7 +65,7 @@ def tangent_steps(kin: KinematicModel, Q: np.ndarray) -> np.ndarray:
 
 
 def velocities_accelerations(kin: KinematicModel, Q: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
-    """Manifold finite-difference velocities and accelerations of every frame.
+    """Manifold finite-difference velocities and accelerations of every frame (the root's rows from the SE(3) log).
 
     Args:
         kin: The kinematic model.
@@ -79,8 +83,7 @@ def velocities_accelerations(kin: KinematicModel, Q: np.ndarray, fps: float) -> 
         raise InputError(f"finite differences need at least 2 frames; got {Q.shape[0]}")
     if not np.isfinite(fps) or fps <= 0.0:
         raise InputError(f"fps {fps} must be a positive number")
-    layout = joint_layout(kin)
-    return motion_derivatives(kin, Q, fps, layout.root_q, layout.root_v)
+    return differences_from_steps(tangent_steps(kin, Q), fps)
 
 
 def differences_from_steps(D: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -137,6 +140,17 @@ def root_at_com(kin: KinematicModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray
     at = np.ones(F, dtype=bool) if frames is None else np.asarray(frames, dtype=bool)
     V[at, root_v:root_v + 3] = v_lin[at]
     A[at, root_v:root_v + 3] = a_lin[at]
+    # moving joints: the CoM also moves in the root frame, and RNEA's implied CoM velocity and acceleration
+    # (from the joints' differences) differ from the CoM's own central differences; a root translation
+    # shifts both by itself, so the root rows take up the difference exactly
+    c_v = (c[hi] - c[lo]) * fps / (hi - lo)[:, None]
+    c_a = (c[hi] - 2.0 * c + c[lo]) * fps * fps
+    c_a[0], c_a[-1] = c_a[1], c_a[-2]
+    for i in np.flatnonzero(at):
+        pin.centerOfMass(model, data, Q[i], V[i], A[i])
+        V[i, root_v:root_v + 3] += R[i].T @ (c_v[i] - data.vcom[0])
+        pin.centerOfMass(model, data, Q[i], V[i], A[i])
+        A[i, root_v:root_v + 3] += R[i].T @ (c_a[i] - data.acom[0])
 
 
 def motion_derivatives(kin: KinematicModel, Q: np.ndarray, fps: float, root_q: int = -1, root_v: int = -1,

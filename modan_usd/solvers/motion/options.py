@@ -27,7 +27,7 @@ class OptimizeOptions:
         held_weight: Weight of held frames' own acceleration rows in the integration (>= 0).
         stance_damping: ``beta`` of the root step (see :mod:`.root_step`), >= 0.
         proximity: ``gamma`` of the root step, >= 0; None: 1e-4 when keys are kept (the held keys
-            anchor the motion), 1e-3 when they may move (then it anchors the motion).
+            anchor the motion), 3e-3 when they may move (then it anchors the motion).
         joint_proximity: ``mu`` of the joints' integration (see :mod:`.integration`), > 0.
         excess_weight: Weight of torque above the limits against root residual, in the merit and
             the root step (1: one N m over a limit counts as one N of residual).

@@ -188,7 +188,7 @@ class Relaxation:
             x[frames] = take(ev.torque_excess[frames][:, self.joints], order) * keep * scale
             rows_G.append(T)
             rows_r.append(x)
-        gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 1e-3)
+        gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 3e-3)
         proximity = np.sqrt(gamma) / (h * h) * WM
         u = root_step(np.concatenate(rows_G, axis=1), np.concatenate(rows_r, axis=1), self.held, h,
                       proximity=proximity)
@@ -252,6 +252,9 @@ class Relaxation:
             for j, part in enumerate(parts):
                 step[:, part] *= np.minimum(seg.per_frame(factors[:, j]), caps[j])[:, None]
             Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)))
+            # a dropped segment keeps its frames as they are (not even the projection's contact repair)
+            still = seg.per_frame(search.dropped.astype(float)) > 0.0
+            Q_try[still], clamped[still] = self.Q[still], self.locked[still]
             if np.all(np.isfinite(Q_try)):
                 ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot)
                 phi_try = merit(ev_try, self.ell, opt.excess_weight)

@@ -194,3 +194,27 @@ def test_a_failed_span_optimize_is_reported_and_changes_nothing(walk, tmp_path):
         span_optimize_job(app.doc, 4)
     app.run_span_optimize(7)  # an unknown span: refused in the status line
     assert "refused" in app.state.status and not app.jobs.busy
+
+
+def test_span_layers_keep_the_time_codes_of_a_30_fps_stage(tmp_path):
+    """A new layer has 24 time codes per second; USD would time-scale a span layer of another rate."""
+    from test_render_support import walk_q
+
+    from modan_usd import build_humanoid, build_model
+    from modan_usd.usd.character_writer import write_character
+    from modan_usd.usd.motion_io import write_motion
+    from modan_usd.usd.stage_io import new_stage, save_stage_as
+
+    kin = build_model(build_humanoid(54))
+    stage = new_stage(time_codes_per_second=30.0)
+    write_character(stage, kin.character)
+    times = np.arange(30, dtype=float)
+    write_motion(stage, kin, times, walk_q(kin, times), "/Humanoid/Animations/Walk")
+    doc = Document(save_stage_as(stage, tmp_path / "walk30.usda"), tmp_path / "rec.usda")
+    assert doc.fps == 30.0
+    span = _record(doc, "RightHand", [10, 11, 12, 13, 14], [0.05, 0.2, 0.0])
+    hand = doc.link_names.index("RightHand")
+    shown = _shown(doc)
+    for t in (0, 12, 14, 20):
+        want = span.poses[float(t)] if float(t) in span.poses else doc.base_Q[t]
+        np.testing.assert_allclose(doc.link_positions(shown[t])[hand], doc.link_positions(want)[hand], atol=1e-5)

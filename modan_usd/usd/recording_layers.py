@@ -57,6 +57,10 @@ def new_span_layer(stage: Usd.Stage, label: str = "span") -> Any:
     """A new empty span layer, inserted as the strongest sublayer of the stage's session layer."""
     safe = "".join(c if c.isalnum() else "_" for c in label) or "span"
     layer = Sdf.Layer.CreateAnonymous(f"modan_span_{safe}.usda")
+    # a sublayer whose time codes per second differ from the stage's is time-scaled by USD (a new layer has 24):
+    # the stage's rate keeps the span's samples at the stage's time codes
+    layer.timeCodesPerSecond = stage.GetTimeCodesPerSecond()
+    layer.framesPerSecond = stage.GetFramesPerSecond()
     attach_span_layer(stage, layer)
     return layer
 

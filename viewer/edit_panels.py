@@ -47,6 +47,14 @@ def spans_list(app: App) -> None:
         if changed:
             app.mute_span(i, muted)
         imgui.same_line()
+        imgui.begin_disabled(app.jobs.busy or span.muted)
+        if imgui.small_button(f"opt##span{i}"):
+            app.run_span_optimize(i)
+        imgui.end_disabled()
+        _remember(app, f"optimize_span:{i}")
+        if imgui.is_item_hovered(imgui.HoveredFlags_.allow_when_disabled):
+            imgui.set_tooltip("optimize the dynamics over this span and its margin (background)")
+        imgui.same_line()
         text = f"{i + 1}. {span.label or 'span'} {times[0]:g}..{times[-1]:g} ({len(times)} fr)"
         if span.muted:
             imgui.text_colored(imgui.ImVec4(*MUTED_COLOR), text + " muted")

@@ -218,3 +218,16 @@ def test_span_layers_keep_the_time_codes_of_a_30_fps_stage(tmp_path):
     for t in (0, 12, 14, 20):
         want = span.poses[float(t)] if float(t) in span.poses else doc.base_Q[t]
         np.testing.assert_allclose(doc.link_positions(shown[t])[hand], doc.link_positions(want)[hand], atol=1e-5)
+
+
+def test_a_key_added_over_a_pending_span_keeps_it(walk, tmp_path):
+    doc = Document(walk, tmp_path / "k.usda")
+    span = _record(doc, "RightHand", [5, 6, 7], [0.0, 0.15, 0.1])
+    assert doc.add_key(6.0) == 6.0 and not doc.recording.spans  # kept into the layer first
+    hand = doc.link_names.index("RightHand")
+    shown = _shown(doc)
+    for t in (5, 6, 7):
+        np.testing.assert_allclose(
+            doc.link_positions(shown[t])[hand], doc.link_positions(span.poses[float(t)])[hand], atol=1e-5
+        )
+    assert list(doc.key_times()) == [6.0]

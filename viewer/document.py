@@ -214,13 +214,18 @@ class Document:
     def add_key(self, time: float) -> float:
         """Write the shown pose at the frame nearest ``time`` as a key (``write_poses(key=True)``).
 
+        Pending recorded spans are kept first (the key's write rewrites the motion in the layer).
+
         Returns:
             The key's time code.
         """
         from modan_usd.usd.pose_io import write_poses
+        from modan_usd_viewer import span_layers
 
         t = self.recording.snap(time)
-        write_poses(self.edit_stage, self.kin, np.array([t]), self.current_q(t)[None], key=True)
+        q = self.current_q(t)
+        span_layers.keep(self)
+        write_poses(self.edit_stage, self.kin, np.array([t]), q[None], key=True)
         self.dirty = True
         return t
 

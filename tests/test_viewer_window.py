@@ -395,3 +395,22 @@ def test_the_translate_gizmo_drags_the_selected_link_along_its_axis(walk, tmp_pa
     assert moved[0] > 0.02, moved  # along the world x axis
     assert np.abs(moved[1:]).max() < 0.2 * moved[0], moved
     assert sha(walk) == before
+
+
+def test_a_key_diamond_dragged_on_the_timeline_moves_the_key(jump_keys, tmp_path):
+    """The mouse on a key's diamond, pressed, moved right a little and released: the key is at a later frame."""
+    from modan_usd_viewer.state import Document
+
+    keys = Document(jump_keys).key_times()
+    k0, k1 = float(keys[2]), float(keys[3])
+    layer = tmp_path / "dragged.usda"
+    script = [{"at": 3, "mouse_to_widget": f"key:{k0:g}"}, {"at": 4, "press": 0},
+              *({"at": 5 + k, "mouse_by": [6, 0]} for k in range(4)), {"at": 10, "release": 0},
+              {"at": 12, "action": "save"}]
+    (tmp_path / "kd.json").write_text(json.dumps(script))
+    result = view(jump_keys, "--layer", layer, "--frames", 14, "--script", tmp_path / "kd.json")
+    assert result.returncode == 0, result.stderr
+    moved = Document(jump_keys, layer).key_times()
+    assert k0 not in moved and moved.size == keys.size
+    new = [k for k in moved if k not in keys]
+    assert len(new) == 1 and k0 < new[0] < k1, (keys, moved)

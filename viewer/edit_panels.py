@@ -198,3 +198,48 @@ def save_as_modal(app: App) -> None:
         imgui.close_current_popup()
     _remember(app, "save_as:cancel")
     imgui.end_popup()
+
+
+KEY_HANDLE_PX = 10
+"""Width and height of a key diamond's mouse handle on the timeline, px."""
+
+
+def _time_at(app: App, x: float, lo: imgui.ImVec2, hi: imgui.ImVec2) -> float:
+    s = app.state
+    return s.start + (s.end - s.start) * min(max((x - lo.x) / max(hi.x - lo.x, 1.0), 0.0), 1.0)
+
+
+def key_handles(app: App, lo: imgui.ImVec2, hi: imgui.ImVec2) -> None:
+    """Mouse handles over the key diamonds of the time slider (``lo``..``hi``): click goes there, drag moves it.
+
+    A drag shows the key's new frame as a cyan diamond and, on release, moves the key there
+    (``App.move_key``: the sample and the ``modan:keyTimes`` entry together).
+    """
+    s = app.state
+    after = imgui.get_cursor_screen_pos()
+    draw = imgui.get_window_draw_list()
+    for t in [float(k) for k in app.keys]:
+        x = lo.x + (hi.x - lo.x) * (t - s.start) / (s.end - s.start)
+        imgui.set_cursor_screen_pos(imgui.ImVec2(x - KEY_HANDLE_PX / 2, lo.y + 1 - KEY_HANDLE_PX / 2))
+        imgui.invisible_button(f"key{t:g}", imgui.ImVec2(KEY_HANDLE_PX, KEY_HANDLE_PX))
+        _remember(app, f"key:{t:g}")
+        if imgui.is_item_hovered():
+            imgui.set_tooltip(f"key {t:g}: click to go there, drag to move it")
+        if imgui.is_item_active() and imgui.is_mouse_dragging(imgui.MouseButton_.left):
+            target = app.doc.recording.snap(_time_at(app, imgui.get_io().mouse_pos.x, lo, hi))
+            tx = lo.x + (hi.x - lo.x) * (target - s.start) / (s.end - s.start)
+            draw.add_quad_filled(
+                imgui.ImVec2(tx, lo.y - 4),
+                imgui.ImVec2(tx + 5, lo.y + 1),
+                imgui.ImVec2(tx, lo.y + 6),
+                imgui.ImVec2(tx - 5, lo.y + 1),
+                imgui.get_color_u32(imgui.ImVec4(*GRAB_COLOR)),
+            )
+            s.status = f"key {t:g} -> {target:g} (release to move it)"
+        if imgui.is_item_deactivated():
+            target = app.doc.recording.snap(_time_at(app, imgui.get_io().mouse_pos.x, lo, hi))
+            if abs(target - t) < 1e-6:
+                s.time, s.playing = t, False  # a click: go to the key
+            else:
+                app.move_key(t, target)
+    imgui.set_cursor_screen_pos(after)

@@ -144,6 +144,7 @@ def timeline_panel(app: App) -> None:
     imgui.text(f"{state.fps:g} tc/s")
     imgui.same_line()
     imgui.set_next_item_width(-1)
+    imgui.set_next_item_allow_overlap()  # the key diamonds over it take the mouse (edit_panels.key_handles)
     changed, t = imgui.slider_float("##time", state.time, state.start, max(state.end, state.start + 1e-6),
                                     "time %.2f")
     if changed:
@@ -163,6 +164,7 @@ def timeline_panel(app: App) -> None:
             color = edit_panels.GRAB_COLOR if app.key_grab is not None and abs(t - app.key_grab) < 1e-6 else KEY_COLOR
             draw.add_quad_filled(imgui.ImVec2(c.x, c.y - 4), imgui.ImVec2(c.x + 4, c.y), imgui.ImVec2(c.x, c.y + 4),
                                  imgui.ImVec2(c.x - 4, c.y), _u32(color))
+        edit_panels.key_handles(app, lo, hi)
     _key_row(app)
 
 

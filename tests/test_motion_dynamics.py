@@ -139,3 +139,36 @@ def test_ballistic_flight_in_either_up_axis(up):
     result = optimize_motion(kin, motion, _no_contacts(motion.n_frames), OptimizeOptions(epsilon=1e-14,
                                                                                           max_iter=200))
     np.testing.assert_allclose(result.motion.Q[:, axis], -0.5 * G * motion.times_s ** 2, atol=1e-6)
+
+
+def _same_sweep(a, b) -> None:
+    for name in ("g", "M", "Minv", "J_points", "p_points", "R_root", "p_root", "com"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_sweep_reuses_frames_of_equal_configurations_bit_for_bit():
+    """Frames whose ``q`` a slot (or the other slot) last saw keep or copy ``M``, ``M^-1``, the Jacobians.
+
+    Every sweep equals a fresh workspace's, bit for bit, and its Jacobians and placements equal those
+    of the sweep without inertia (``computeJointJacobians`` instead of ``computeMinverse``'s pass).
+    """
+    kin = humanoid()
+    rng = np.random.default_rng(5)
+    F = 6
+
+    def configurations() -> np.ndarray:
+        return np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+
+    Q0, Q1, Q2 = configurations(), configurations(), configurations()
+    Q1[:3] = Q0[:3]                                # copied from slot 0
+    Q2[:2], Q2[2:4] = Q1[:2], Q0[2:4]              # kept in slot 1, copied from slot 0, the rest fresh
+    points = foot_contact_points(kin)
+    ws = DynamicsWorkspace(kin, points)
+    for Q, slot in ((Q0, 0), (Q1, 1), (Q2, 1), (Q0, 1)):
+        V, A = rng.normal(size=(F, kin.nv)), rng.normal(size=(F, kin.nv))
+        got = ws.sweep(Q, V, A, slot=slot)
+        _same_sweep(got, DynamicsWorkspace(kin, points).sweep(Q, V, A))
+        plain = DynamicsWorkspace(kin, points).sweep(Q, V, A, inertia=False)
+        assert np.array_equal(got.J_points, plain.J_points) and np.array_equal(got.p_points, plain.p_points)
+    ws.forget()
+    _same_sweep(ws.sweep(Q2, V, A, slot=1), DynamicsWorkspace(kin, points).sweep(Q2, V, A))

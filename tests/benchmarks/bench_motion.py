@@ -15,7 +15,9 @@ Rows (``name``):
   (:meth:`Relaxation.iterate`: finite differences, RNEA, inertia and
   Jacobians per frame, the contact distribution, the root step, the relaxed
   and projected update, and the re-evaluation the line search needs), always
-  from the same starting state; ``ratio`` is its median over the bare median;
+  from the same starting state (the trial slot of the sweep's reuse of unchanged frames, see
+  :meth:`DynamicsWorkspace.sweep`, is emptied before each, so that only what a real pass can reuse,
+  the frames the step leaves unchanged, is reused); ``ratio`` is its median over the bare median;
 * ``modan-optimize30``: :func:`optimize_motion` from the interpolated motion
   to convergence (default options), with ``iterations`` and ``status``.
 
@@ -73,6 +75,8 @@ def _pass_and_bare(kin, motion: Motion, repeats: int) -> tuple[list[float], list
 
         def one_pass() -> None:
             run.Q, run.ev, run.phi, run.slot = start
+            # the trial slot would still hold this very trial's frames from the last repetition
+            run.evaluator.workspace.forget(1 - run.slot)
             run.iterate(1, 0.0)
 
         bare()

@@ -10,6 +10,12 @@ the Pinocchio calls and copies into stacked arrays):
 * the Jacobians (``LOCAL_WORLD_ALIGNED``) and placements of the links that
   carry contact points, the root placement and the centre of mass.
 
+A frame whose ``q`` equals (bit for bit) the one last swept into the same
+buffer slot, or into the other slot, keeps or copies its configuration-only
+quantities (``M``, ``M^-1``, link Jacobians and placements) instead of
+recomputing them: held key frames and the segments a line-search try leaves
+unchanged then cost one RNEA each.
+
 The free root's rows of ``g`` are the wrench at the root joint in the root's
 own frame (force in N, then torque about the root origin in N m);
 :func:`root_wrench_world` re-expresses such rows in world axes about the
@@ -54,6 +60,15 @@ class Sweep:
     com: np.ndarray
 
 
+class _SlotBuffers:
+    """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at."""
+
+    def __init__(self, F: int, nq: int, nv: int, L: int) -> None:
+        self.Q_rad = np.full((F, nq), np.nan)
+        self.M, self.Minv = np.empty((F, nv, nv)), np.empty((F, nv, nv))
+        self.J_links, self.T_links = np.empty((F, L, 6, nv)), np.empty((F, L, 4, 4))
+
+
 class DynamicsWorkspace:
     """Reusable Pinocchio workspace for sweeps of one model and one set of contact points."""
 
@@ -74,18 +89,28 @@ class DynamicsWorkspace:
         self.point_link = np.array([slot[kin.character.index(p.link)] for p in self.points], dtype=int)
         self.point_local = np.array([p.point_m for p in self.points], dtype=float).reshape(-1, 3)
         self.root_joint = int(kin.joint_ids[0])
-        self._inertia: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._slots: dict[tuple[int, int], _SlotBuffers] = {}
 
-    def _inertia_buffers(self, slot: int, F: int) -> tuple[np.ndarray, np.ndarray]:
-        # fresh (F, nv, nv) arrays cost page faults every call; reuse one pair per slot
+    def _buffers(self, slot: int, F: int) -> _SlotBuffers:
+        # fresh (F, nv, nv) arrays cost page faults every call; reuse one set per slot
         key = (slot, F)
-        if key not in self._inertia:
-            nv = self.kin.nv
-            self._inertia[key] = (np.empty((F, nv, nv)), np.empty((F, nv, nv)))
-        return self._inertia[key]
+        if key not in self._slots:
+            self._slots[key] = _SlotBuffers(F, self.kin.nq, self.kin.nv, len(self.link_frames))
+        return self._slots[key]
+
+    def forget(self, slot: int | None = None) -> None:
+        """Drop what a slot (or every slot) remembers, so that its next sweep recomputes every frame."""
+        for (s, _), buffers in self._slots.items():
+            if slot is None or s == slot:
+                buffers.Q_rad.fill(np.nan)
 
     def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0) -> Sweep:
         """Run the per-frame Pinocchio calls.
+
+        With ``inertia``, the configuration-only quantities (``M``, ``M^-1``, link Jacobians and
+        placements) of a frame whose ``q`` equals, bit for bit, the one last swept into this slot
+        are kept, and those equal to the other slot's are copied from there: Pinocchio's results
+        depend on ``q`` alone, so the sweep returns exactly what recomputing them would.
 
         Args:
             Q: (F, nq) configurations.
@@ -101,24 +126,44 @@ class DynamicsWorkspace:
         model, data = self.model, self.data
         F, nv, L = Q.shape[0], self.kin.nv, len(self.link_frames)
         g = np.empty((F, nv))
-        M, Minv = self._inertia_buffers(slot, F) if inertia else (None, None)
-        J_links = np.empty((F, L, 6, nv))
-        T_links = np.empty((F, L, 4, 4))
-        com = None if inertia else np.empty((F, 3))
         lwa = pin.LOCAL_WORLD_ALIGNED
         frames = self.link_frames
-        for i in range(F):
-            q = Q[i]
-            g[i] = pin.rnea(model, data, q, V[i], A[i])
-            pin.computeJointJacobians(model, data, q)
-            for k, fid in enumerate(frames):
-                J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
-                T_links[i, k] = data.oMf[fid].homogeneous
-            if M is None:
-                com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
-            else:
+        if inertia:
+            buf = self._buffers(slot, F)
+            M, Minv, J_links, T_links = buf.M, buf.Minv, buf.J_links, buf.T_links
+            kept = (Q == buf.Q_rad).all(axis=1)
+            other = self._slots.get((1 - slot, F))
+            copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
+            for i, (keep, copy) in enumerate(zip(kept.tolist(), copied.tolist(), strict=True)):
+                q = Q[i]
+                g[i] = pin.rnea(model, data, q, V[i], A[i])
+                if keep:
+                    continue
+                if copy:
+                    M[i], Minv[i] = other.M[i], other.Minv[i]
+                    J_links[i], T_links[i] = other.J_links[i], other.T_links[i]
+                    continue
                 M[i] = pin.crba(model, data, q)
+                # computeMinverse's forward pass fills the joint Jacobians and placements (as
+                # computeJointJacobians does, bit for bit), which the frame Jacobians read
                 Minv[i] = pin.computeMinverse(model, data, q)
+                for k, fid in enumerate(frames):
+                    J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
+                    T_links[i, k] = data.oMf[fid].homogeneous
+            buf.Q_rad[~kept] = Q[~kept]
+        else:
+            M = Minv = None
+            J_links = np.empty((F, L, 6, nv))
+            T_links = np.empty((F, L, 4, 4))
+            com = np.empty((F, 3))
+            for i in range(F):
+                q = Q[i]
+                g[i] = pin.rnea(model, data, q, V[i], A[i])
+                pin.computeJointJacobians(model, data, q)
+                for k, fid in enumerate(frames):
+                    J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
+                    T_links[i, k] = data.oMf[fid].homogeneous
+                com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
         R_root, p_root = self._root_placements(Q)
         if M is not None:
             com = p_root + (R_root @ self._com_in_root(M)[..., None])[..., 0]

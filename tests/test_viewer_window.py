@@ -177,9 +177,9 @@ def test_real_x_input_orbits_the_camera(walk, tmp_path):
             pytest.skip(f"Xvfb did not start on {display}")
         env["DISPLAY"] = display
         shots = {}
-        for name, orbit in (("still", False), ("orbit", True)):
+        for name, orbit in (("still", False), ("orbit", True)):  # 400 frames: the drag ends well before (fast frames)
             shot = tmp_path / f"{name}.png"
-            proc = subprocess.Popen([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk), "--frames", "150",
+            proc = subprocess.Popen([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk), "--frames", "400",
                                      "--screenshot", str(shot)], env=env, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
             if orbit:

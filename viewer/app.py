@@ -21,7 +21,7 @@ import moderngl
 import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
-from modan_usd_viewer import backdrop, edit_panels, gizmo_panel, panels, picking, plots, script
+from modan_usd_viewer import backdrop, edit_panels, gizmo_panel, panels, picking, plots, script, timeline
 from modan_usd_viewer.app_edit import EditActions
 from modan_usd_viewer.app_motion import MotionActions
 from modan_usd_viewer.app_saving import AUTOSAVE_S, SavingActions  # noqa: F401  (AUTOSAVE_S: the app's API)
@@ -229,7 +229,7 @@ class App(EditActions, MotionActions, SavingActions):
         if imgui.collapsing_header("Plots", imgui.TreeNodeFlags_.default_open):
             plots.plot_panel(self)
         imgui.end_child()
-        panels.timeline_panel(self)
+        timeline.timeline_panel(self)
         panels.status_line(self)
         edit_panels.autosave_modal(self)
         edit_panels.save_as_modal(self)

@@ -22,7 +22,8 @@ from modan_usd.solvers.motion.dynamics import DynamicsWorkspace
 from modan_usd.solvers.motion.evaluation import Evaluator
 from modan_usd.solvers.motion.friction import DistributionSettings, distribute
 from modan_usd.solvers.motion.layout import joint_layout
-from modan_usd.solvers.motion.nnls import nnls_rows
+from modan_usd.solvers.motion.nnls import active_set_reference, nnls_rows
+from modan_usd.solvers.motion.nnls_kernel import active_set_steps
 
 G = 9.80665
 
@@ -107,6 +108,25 @@ def test_nnls_rows_matches_lawson_hanson():
         ref = nnls(np.vstack([B[k][:, cols], 1e-2 * np.eye(cols.size)]), np.r_[b[k], np.zeros(cols.size)])[0]
         np.testing.assert_allclose(c[k, cols], ref, atol=1e-9)
         assert (c[k, ~allowed[k]] == 0).all()
+
+
+@pytest.mark.parametrize("warm", [False, True])
+def test_active_set_kernel_matches_the_numpy_steps(warm):
+    """The compiled steps reach the same free sets and minimizers (to rounding) as the batched NumPy ones."""
+    rng = np.random.default_rng(3)
+    n, r, m = 40, 8, 16
+    B = rng.normal(size=(n, r, m))
+    b = rng.normal(size=(n, r)) * 5
+    allowed = rng.random((n, m)) < 0.8
+    allowed[:3] = False                          # problems with nothing to distribute
+    start = (rng.random((n, m)) < 0.5) & allowed if warm else allowed.copy()
+    for steps in (1, 2, 10):
+        free_k, free_r = start.copy(), start.copy()
+        c_k, settled_k = active_set_steps(B, b, 1e-4, allowed, free_k, steps)
+        c_r, settled_r = active_set_reference(B, b, 1e-4, allowed, free_r, steps)
+        assert np.array_equal(settled_k, settled_r) and np.array_equal(free_k, free_r)
+        np.testing.assert_allclose(c_k, c_r, rtol=1e-9, atol=1e-9)
+        assert (c_k[:3] == 0.0).all() and settled_k[:3].all()
 
 
 def test_standing_still_is_carried_by_the_feet(kin):

@@ -34,7 +34,7 @@ FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
 KNOWN = {
-    ("backflip", "keep", "torque"): "backflip: 18 (frame, joint) torques over their limits (lumbar spine in the push, "
+    ("backflip", "keep", "torque"): "backflip: 17 (frame, joint) torques over their limits (lumbar spine in the push, "
                                     "crouches and at take-off; shoulders and toes at take-off)",
     # 0.21 m/s^2 on this machine after 100 passes, but 1.2 m/s^2 when the start moves by 1e-9 m (the run then
     # stalls at 17 passes): not a dependable pass

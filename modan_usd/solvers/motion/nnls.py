@@ -16,12 +16,17 @@ exact KKT point, when the sets repeat. Warm starts from the previous pass's
 sets usually finish in one or two steps. A problem that has not settled
 after ``max_steps`` (the method can cycle) is finished by Lawson-Hanson
 (:func:`scipy.optimize.nnls`) on the stacked system ``[B; lambda I]``.
+
+The steps run in a compiled kernel (:mod:`.nnls_kernel`, one call per
+batch); :func:`active_set_reference` is the same in batched NumPy.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import nnls as scipy_nnls
+
+from modan_usd.solvers.motion.nnls_kernel import active_set_steps
 
 
 def _free_solution(B: np.ndarray, b: np.ndarray, free: np.ndarray, lam2: float) -> np.ndarray:
@@ -30,6 +35,32 @@ def _free_solution(B: np.ndarray, b: np.ndarray, free: np.ndarray, lam2: float) 
     A[:, np.arange(A.shape[1]), np.arange(A.shape[1])] += lam2
     y = np.linalg.solve(A, b[..., None])[..., 0]
     return (y[:, None, :] @ Bm)[:, 0]
+
+
+def active_set_reference(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndarray, free: np.ndarray,
+                         max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The active-set steps in batched NumPy: the reference of :func:`.nnls_kernel.active_set_steps`.
+
+    Same arguments and results (``free`` updated in place).
+    """
+    n, m = allowed.shape
+    c = np.zeros((n, m))
+    settled = ~allowed.any(axis=1)
+    todo = np.flatnonzero(~settled)
+    for _ in range(max_steps):
+        if todo.size == 0:
+            break
+        Bt, bt, ft = B[todo], b[todo], free[todo]
+        ct = _free_solution(Bt, bt, ft, lam2)
+        resid = (Bt @ ct[..., None])[..., 0] - bt
+        mu = (resid[:, None, :] @ Bt)[:, 0] + lam2 * ct
+        new = allowed[todo] & (ct - mu > 0.0)
+        same = np.all(new == ft, axis=1)
+        c[todo] = ct
+        free[todo] = new
+        settled[todo[same]] = True
+        todo = todo[~same]
+    return c, settled
 
 
 def nnls_rows(B: np.ndarray, b: np.ndarray, lam: float, allowed: np.ndarray, free0: np.ndarray | None = None, *,
@@ -48,24 +79,11 @@ def nnls_rows(B: np.ndarray, b: np.ndarray, lam: float, allowed: np.ndarray, fre
         ``(c (n, m), free (n, m), fallbacks)``: minimizers, their free sets (to
         warm-start the next call) and how many problems needed the fallback.
     """
-    n, r, m = B.shape
-    lam2 = lam * lam
-    allowed = np.asarray(allowed, dtype=bool)
+    allowed = np.ascontiguousarray(allowed, dtype=bool)
     free = allowed.copy() if free0 is None else (np.asarray(free0, dtype=bool) & allowed)
-    c = np.zeros((n, m))
-    todo = np.flatnonzero(allowed.any(axis=1))
-    for _ in range(max_steps):
-        if todo.size == 0:
-            break
-        Bt, bt, ft = B[todo], b[todo], free[todo]
-        ct = _free_solution(Bt, bt, ft, lam2)
-        resid = (Bt @ ct[..., None])[..., 0] - bt
-        mu = (resid[:, None, :] @ Bt)[:, 0] + lam2 * ct
-        new = allowed[todo] & (ct - mu > 0.0)
-        settled = np.all(new == ft, axis=1)
-        c[todo] = ct
-        free[todo] = new
-        todo = todo[~settled]
+    c, settled = active_set_steps(np.ascontiguousarray(B, dtype=float), np.ascontiguousarray(b, dtype=float),
+                                  float(lam * lam), allowed, free, max_steps)
+    todo = np.flatnonzero(~settled)
     for k in todo:
         cols = np.flatnonzero(allowed[k])
         stacked = np.vstack([B[k][:, cols], lam * np.eye(cols.size)])

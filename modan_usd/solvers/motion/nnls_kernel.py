@@ -1,0 +1,116 @@
+r"""Compiled kernel of the batched NNLS active-set steps (numba), see :mod:`.nnls` for the method.
+
+Per problem ``k`` (rows ``r``, a few; columns ``m``, a few dozen) and free
+set ``S``, one step is
+
+    A = B_S B_S^T + lambda^2 I_r,   A y = b,   c = B_S^T y,
+    mu = B^T (B c - b) + lambda^2 c,   S' = {i allowed : c_i - mu_i > 0},
+
+repeated until ``S' = S`` or ``max_steps``. In NumPy each step is a dozen
+calls on the whole batch (their fixed cost was most of the distribution's
+time at 30 frames); here it is one call for every problem and step. ``A`` is
+symmetric positive definite (``lambda > 0``), so ``A y = b`` is solved by a
+Cholesky factorization written out (r <= a few dozen). The NumPy steps stay
+as the reference (:func:`.nnls.active_set_reference`); a test compares both.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _free_solve(B: np.ndarray, b: np.ndarray, free: np.ndarray, lam2: float, A: np.ndarray, y: np.ndarray,
+                c: np.ndarray) -> None:
+    """``c = B_S^T (B_S B_S^T + lambda^2 I)^-1 b`` for one problem, into ``c`` (workspaces ``A``, ``y``)."""
+    r, m = B.shape
+    for p in range(r):
+        for q in range(p + 1):
+            s = 0.0
+            for j in range(m):
+                if free[j]:
+                    s += B[p, j] * B[q, j]
+            A[p, q] = s
+        A[p, p] += lam2
+    # Cholesky A = L L^T in the lower triangle, then L z = b, L^T y = z
+    for p in range(r):
+        s = A[p, p]
+        for t in range(p):
+            s -= A[p, t] * A[p, t]
+        d = math.sqrt(s)
+        A[p, p] = d
+        for q in range(p + 1, r):
+            s = A[q, p]
+            for t in range(p):
+                s -= A[q, t] * A[p, t]
+            A[q, p] = s / d
+    for p in range(r):
+        s = b[p]
+        for t in range(p):
+            s -= A[p, t] * y[t]
+        y[p] = s / A[p, p]
+    for p in range(r - 1, -1, -1):
+        s = y[p]
+        for t in range(p + 1, r):
+            s -= A[t, p] * y[t]
+        y[p] = s / A[p, p]
+    for j in range(m):
+        s = 0.0
+        if free[j]:
+            for p in range(r):
+                s += y[p] * B[p, j]
+        c[j] = s
+
+
+@njit(cache=True, nogil=True)
+def active_set_steps(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndarray, free: np.ndarray,
+                     max_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Primal-dual active-set steps on every problem of a batch.
+
+    Args:
+        B: (n, r, m) row matrices.
+        b: (n, r) right-hand sides.
+        lam2: ``lambda^2`` (> 0).
+        allowed: (n, m) False where a variable is forced to zero.
+        free: (n, m) starting free sets (within ``allowed``), updated in place to the last step's.
+        max_steps: Steps per problem at most.
+
+    Returns:
+        ``(c (n, m), settled (n,))``: the last step's minimizers (not clipped) and which problems
+        reached a repeated set (problems with no allowed variable count as settled, ``c = 0``).
+    """
+    n, r, m = B.shape
+    c = np.zeros((n, m))
+    settled = np.ones(n, dtype=np.bool_)
+    A = np.empty((r, r))
+    y = np.empty(r)
+    resid = np.empty(r)
+    for k in range(n):
+        any_allowed = False
+        for j in range(m):
+            any_allowed = any_allowed or allowed[k, j]
+        if not any_allowed:
+            continue
+        settled[k] = False
+        for _ in range(max_steps):
+            _free_solve(B[k], b[k], free[k], lam2, A, y, c[k])
+            for p in range(r):
+                s = -b[k, p]
+                for j in range(m):
+                    s += B[k, p, j] * c[k, j]
+                resid[p] = s
+            same = True
+            for j in range(m):
+                mu = lam2 * c[k, j]
+                for p in range(r):
+                    mu += resid[p] * B[k, p, j]
+                new = allowed[k, j] and c[k, j] - mu > 0.0
+                same = same and new == free[k, j]
+                free[k, j] = new
+            if same:
+                settled[k] = True
+                break
+    return c, settled

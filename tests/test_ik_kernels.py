@@ -142,3 +142,14 @@ def test_count_outside_counts_the_box_violations(values):
     c = np.array(values)
     low, high = np.full(len(c), -1.0), np.full(len(c), 2.0)
     assert kernels.count_outside(c, low, high) == int(np.sum((c < low) | (c > high)))
+
+
+def test_joint_step_and_bounds_helpers():
+    winv = np.array([1.0, 0.5, 2.0])
+    dq = np.empty(3)
+    assert kernels.joint_step(winv, np.array([0.1, -1.0, 0.2]), dq) == pytest.approx(0.5)
+    np.testing.assert_allclose(dq, [0.1, -0.5, 0.4])
+    assert np.isnan(kernels.joint_step(winv, np.array([0.1, np.nan, 0.2]), dq))  # a NaN step is never hidden
+    index = np.zeros(4, dtype=np.intp)
+    n = kernels.at_bounds(np.array([-1.0, 0.0, 2.0, 3.0]), np.full(4, -1.0), np.full(4, 2.0), index)
+    assert index[:n].tolist() == [0, -1 - 2, -1 - 3]

@@ -230,6 +230,33 @@ def predicted_decrease(A: np.ndarray, e: np.ndarray, y: np.ndarray) -> float:
 
 
 @njit(cache=True, nogil=True)
+def joint_step(winv: np.ndarray, y: np.ndarray, dq: np.ndarray) -> float:
+    """``dq = W^(-1/2) y``; returns ``max |dq|`` (rad, m for the root's translation), NaN if any entry is NaN."""
+    out = 0.0
+    for i in range(y.shape[0]):
+        dq[i] = winv[i] * y[i]
+        a = abs(dq[i])
+        if a != a:
+            return a
+        out = max(out, a)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def at_bounds(c: np.ndarray, low: np.ndarray, high: np.ndarray, index: np.ndarray) -> int:
+    """Coordinates with ``c <= low`` (written as ``i``) or ``c >= high`` (as ``-1 - i``) into ``index``; their count."""
+    n = 0
+    for i in range(c.shape[0]):
+        if c[i] <= low[i]:
+            index[n] = i
+            n += 1
+        elif c[i] >= high[i]:
+            index[n] = -1 - i
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
 def count_outside(c: np.ndarray, low: np.ndarray, high: np.ndarray) -> int:
     """Number of entries of ``c`` below ``low`` or above ``high``."""
     n = 0

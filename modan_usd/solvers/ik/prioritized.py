@@ -86,7 +86,9 @@ class PrioritizedStep:
         self._no_clamps = (np.zeros(0, dtype=np.intp), np.ones(self.nv), np.zeros(0), np.zeros(0, dtype=np.intp),
                            np.zeros((0, 3, 3)), [])
         self.last_trial: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+        self.last_step = 0.0
         if limits is not None:
+            self._at_index = np.zeros(limits.size, dtype=np.intp)
             self._low_tol = limits.low + 1e-9
             self._high_tol = limits.high - 1e-9
             self._lo = limits.low - LIMIT_SLACK
@@ -94,8 +96,9 @@ class PrioritizedStep:
 
     # -- helpers -----------------------------------------------------------------------------------------------
     def _trial(self, q: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        dq = self.winv * y
-        self.last_trial = (y, dq)  # the joint step of the last trial, reused by the caller for the step size
+        dq = np.empty(self.nv)
+        self.last_step = kernels.joint_step(self.winv, y, dq)  # max |dq|, reused by the caller for the step size
+        self.last_trial = (y, dq)
         q_new = pin.integrate(self.model, q, dq)
         return q_new, (self.limits.coordinates(q_new) if self.limits is not None else None)
 
@@ -202,13 +205,12 @@ class PrioritizedStep:
         solution pulls inwards), which saves a re-solve in the common case of
         straight knees and elbows at rest.
         """
-        limits = self.limits
-        at_low = c <= self._low_tol
-        at = (at_low | (c >= self._high_tol)).nonzero()[0].tolist()
-        if not at:
+        index = self._at_index
+        n = kernels.at_bounds(c, self._low_tol, self._high_tol, index)
+        if not n:
             return {}
-        low_list, high_list, low_flags = limits.low_list, limits.high_list, at_low.tolist()  # type: ignore[union-attr]
-        return {i: (low_list[i] if low_flags[i] else high_list[i]) for i in at}
+        low_list, high_list = self.limits.low_list, self.limits.high_list  # type: ignore[union-attr]
+        return {(i if i >= 0 else -1 - i): (low_list[i] if i >= 0 else high_list[-1 - i]) for i in index[:n].tolist()}
 
     def _fixed_columns(self, c: np.ndarray, mine: dict[int, float]) -> tuple:
         """The clamped coordinates as fixed columns, for :func:`~modan_usd.solvers.ik.kernels.solve_single`.

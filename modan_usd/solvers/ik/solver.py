@@ -287,10 +287,8 @@ class IkSolver:
             result = self.stepper.step(q, c, mats, mu, warm)
             iterations += 1
             warm = result.clamps
-            y_trial, dq = self.stepper.last_trial
-            if y_trial is not result.y:
-                dq = self.winv * result.y
-            step_size = float(np.abs(dq).max())
+            y_trial = self.stepper.last_trial[0]
+            step_size = self.stepper.last_step if y_trial is result.y else float(np.abs(self.winv * result.y).max())
             if not math.isfinite(step_size):  # cannot happen with the damping; refuse it all the same
                 step_size, mu, warm = 0.0, max(10.0 * mu, MU_START), {}
                 continue

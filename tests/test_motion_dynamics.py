@@ -172,3 +172,14 @@ def test_sweep_reuses_frames_of_equal_configurations_bit_for_bit():
         assert np.array_equal(got.J_points, plain.J_points) and np.array_equal(got.p_points, plain.p_points)
     ws.forget()
     _same_sweep(ws.sweep(Q2, V, A, slot=1), DynamicsWorkspace(kin, points).sweep(Q2, V, A))
+
+
+def test_frame_table_is_a_live_view_of_the_frame_placements():
+    from modan_usd.solvers.motion.frame_table import frame_table, homogeneous
+
+    kin = humanoid()
+    data = kin.create_data()
+    table = frame_table(kin.model, data)
+    pin.framesForwardKinematics(kin.model, data, pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)))
+    for f in range(kin.model.nframes):
+        assert np.array_equal(homogeneous(table[f]), data.oMf[f].homogeneous)

@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
+from modan_usd.solvers.motion.frame_table import frame_table, homogeneous
 from modan_usd.solvers.motion.rotations import quat_to_matrix, skew
 
 
@@ -61,12 +62,15 @@ class Sweep:
 
 
 class _SlotBuffers:
-    """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at."""
+    """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at.
+
+    Link placements are kept as :func:`.frame_table` rows (R column-major, then t).
+    """
 
     def __init__(self, F: int, nq: int, nv: int, L: int) -> None:
         self.Q_rad = np.full((F, nq), np.nan)
         self.M, self.Minv = np.empty((F, nv, nv)), np.empty((F, nv, nv))
-        self.J_links, self.T_links = np.empty((F, L, 6, nv)), np.empty((F, L, 4, 4))
+        self.J_links, self.P_links = np.empty((F, L, 6, nv)), np.empty((F, L, 12))
 
 
 class DynamicsWorkspace:
@@ -89,6 +93,8 @@ class DynamicsWorkspace:
         self.point_link = np.array([slot[kin.character.index(p.link)] for p in self.points], dtype=int)
         self.point_local = np.array([p.point_m for p in self.points], dtype=float).reshape(-1, 3)
         self.root_joint = int(kin.joint_ids[0])
+        self._frame_rows = frame_table(self.model, self.data)
+        self._link_frames = np.array(self.link_frames, dtype=int)
         self._slots: dict[tuple[int, int], _SlotBuffers] = {}
 
     def _buffers(self, slot: int, F: int) -> _SlotBuffers:
@@ -130,7 +136,8 @@ class DynamicsWorkspace:
         frames = self.link_frames
         if inertia:
             buf = self._buffers(slot, F)
-            M, Minv, J_links, T_links = buf.M, buf.Minv, buf.J_links, buf.T_links
+            M, Minv, J_links, P_links = buf.M, buf.Minv, buf.J_links, buf.P_links
+            table, link_frames = self._frame_rows, self._link_frames
             kept = (Q == buf.Q_rad).all(axis=1)
             other = self._slots.get((1 - slot, F))
             copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
@@ -141,16 +148,18 @@ class DynamicsWorkspace:
                     continue
                 if copy:
                     M[i], Minv[i] = other.M[i], other.Minv[i]
-                    J_links[i], T_links[i] = other.J_links[i], other.T_links[i]
+                    J_links[i], P_links[i] = other.J_links[i], other.P_links[i]
                     continue
                 M[i] = pin.crba(model, data, q)
                 # computeMinverse's forward pass fills the joint Jacobians and placements (as
                 # computeJointJacobians does, bit for bit), which the frame Jacobians read
                 Minv[i] = pin.computeMinverse(model, data, q)
+                J_i = J_links[i]
                 for k, fid in enumerate(frames):
-                    J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
-                    T_links[i, k] = data.oMf[fid].homogeneous
+                    J_i[k] = pin.getFrameJacobian(model, data, fid, lwa)  # also writes data.oMf[fid]
+                P_links[i] = table[link_frames]
             buf.Q_rad[~kept] = Q[~kept]
+            T_links = homogeneous(P_links)
         else:
             M = Minv = None
             J_links = np.empty((F, L, 6, nv))

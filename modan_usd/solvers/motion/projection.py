@@ -115,7 +115,7 @@ def contact_rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray
     rows[planted] = True
     rows[below, u] = True
     rows &= frames[:, None, None]
-    err = np.where(planted[..., None], p_points - np.nan_to_num(targets), 0.0)
+    err = np.where(planted[..., None], p_points - targets, 0.0)  # a target is NaN in all 3 or none
     err[..., u] = np.where(below, height, err[..., u])
     flat = rows.reshape(F, 3 * P)
     todo = np.flatnonzero(flat.any(axis=1))

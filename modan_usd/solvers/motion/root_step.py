@@ -39,6 +39,7 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 STENCIL = np.array([1.0, -2.0, 1.0])
+_BLOCK_ROWS, _BLOCK_COLS = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")  # entries of a 6 x 6 block
 
 
 def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.ndarray, weights: np.ndarray,
@@ -136,7 +137,7 @@ def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proxi
     upper = 6 * 2 + 5
     ab = np.zeros((upper + 1, 6 * n))
     diag_max = max(float(np.einsum("fii->", blocks[0][free]) / (6 * n)), 1e-300)
-    ii, jj = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
+    ii, jj = _BLOCK_ROWS, _BLOCK_COLS
     for o in range(3):
         p = np.arange(F - o)
         keep = ~held[p] & ~held[p + o]

@@ -67,10 +67,14 @@ class _SlotBuffers:
     Link placements are kept as :func:`.frame_table` rows (R column-major, then t).
     """
 
-    def __init__(self, F: int, nq: int, nv: int, L: int) -> None:
+    PER_Q = ("M", "Minv", "J_points", "p_points", "R_root", "p_root", "com")  # what a frame's q alone gives
+
+    def __init__(self, F: int, nq: int, nv: int, L: int, P: int) -> None:
         self.Q_rad = np.full((F, nq), np.nan)
         self.M, self.Minv = np.empty((F, nv, nv)), np.empty((F, nv, nv))
         self.J_links, self.P_links = np.empty((F, L, 6, nv)), np.empty((F, L, 12))
+        self.J_points, self.p_points = np.empty((F, P, 3, nv)), np.empty((F, P, 3))
+        self.R_root, self.p_root, self.com = np.empty((F, 3, 3)), np.empty((F, 3)), np.empty((F, 3))
 
 
 class DynamicsWorkspace:
@@ -101,7 +105,7 @@ class DynamicsWorkspace:
         # fresh (F, nv, nv) arrays cost page faults every call; reuse one set per slot
         key = (slot, F)
         if key not in self._slots:
-            self._slots[key] = _SlotBuffers(F, self.kin.nq, self.kin.nv, len(self.link_frames))
+            self._slots[key] = _SlotBuffers(F, self.kin.nq, self.kin.nv, len(self.link_frames), len(self.points))
         return self._slots[key]
 
     def forget(self, slot: int | None = None) -> None:
@@ -134,34 +138,7 @@ class DynamicsWorkspace:
         g = np.empty((F, nv))
         lwa = pin.LOCAL_WORLD_ALIGNED
         frames = self.link_frames
-        if inertia:
-            buf = self._buffers(slot, F)
-            M, Minv, J_links, P_links = buf.M, buf.Minv, buf.J_links, buf.P_links
-            table, link_frames = self._frame_rows, self._link_frames
-            kept = (Q == buf.Q_rad).all(axis=1)
-            other = self._slots.get((1 - slot, F))
-            copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
-            for i, (keep, copy) in enumerate(zip(kept.tolist(), copied.tolist(), strict=True)):
-                q = Q[i]
-                g[i] = pin.rnea(model, data, q, V[i], A[i])
-                if keep:
-                    continue
-                if copy:
-                    M[i], Minv[i] = other.M[i], other.Minv[i]
-                    J_links[i], P_links[i] = other.J_links[i], other.P_links[i]
-                    continue
-                M[i] = pin.crba(model, data, q)
-                # computeMinverse's forward pass fills the joint Jacobians and placements (as
-                # computeJointJacobians does, bit for bit), which the frame Jacobians read
-                Minv[i] = pin.computeMinverse(model, data, q)
-                J_i = J_links[i]
-                for k, fid in enumerate(frames):
-                    J_i[k] = pin.getFrameJacobian(model, data, fid, lwa)  # also writes data.oMf[fid]
-                P_links[i] = table[link_frames]
-            buf.Q_rad[~kept] = Q[~kept]
-            T_links = homogeneous(P_links)
-        else:
-            M = Minv = None
+        if not inertia:
             J_links = np.empty((F, L, 6, nv))
             T_links = np.empty((F, L, 4, 4))
             com = np.empty((F, 3))
@@ -173,15 +150,50 @@ class DynamicsWorkspace:
                     J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
                     T_links[i, k] = data.oMf[fid].homogeneous
                 com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
-        R_root, p_root = self._root_placements(Q)
-        if M is not None:
-            com = p_root + (R_root @ self._com_in_root(M)[..., None])[..., 0]
+            R_root, p_root = self._root_placements(Q)
+            J_points, p_points = self._points(J_links, T_links)
+            return Sweep(g, None, None, J_points, p_points, R_root, p_root, com)
+        buf = self._buffers(slot, F)
+        M, Minv, J_links, P_links = buf.M, buf.Minv, buf.J_links, buf.P_links
+        table, link_frames = self._frame_rows, self._link_frames
+        kept = (Q == buf.Q_rad).all(axis=1)
+        other = self._slots.get((1 - slot, F))
+        copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
+        for i, (keep, copy) in enumerate(zip(kept.tolist(), copied.tolist(), strict=True)):
+            q = Q[i]
+            g[i] = pin.rnea(model, data, q, V[i], A[i])
+            if keep or copy:
+                continue
+            M[i] = pin.crba(model, data, q)
+            # computeMinverse's forward pass fills the joint Jacobians and placements (as
+            # computeJointJacobians does, bit for bit), which the frame Jacobians read
+            Minv[i] = pin.computeMinverse(model, data, q)
+            J_i = J_links[i]
+            for k, fid in enumerate(frames):
+                J_i[k] = pin.getFrameJacobian(model, data, fid, lwa)  # also writes data.oMf[fid]
+            P_links[i] = table[link_frames]
+        fresh = np.flatnonzero(~kept & ~copied)
+        if fresh.size:
+            # the configuration-only quantities of the fresh frames (each frame's arithmetic is its own)
+            R, p = self._root_placements(Q[fresh])
+            buf.R_root[fresh], buf.p_root[fresh] = R, p
+            buf.com[fresh] = p + (R @ self._com_in_root(M[fresh])[..., None])[..., 0]
+            buf.J_points[fresh], buf.p_points[fresh] = self._points(J_links[fresh], homogeneous(P_links[fresh]))
+        pulled = np.flatnonzero(copied)
+        if pulled.size:
+            for name in _SlotBuffers.PER_Q:
+                getattr(buf, name)[pulled] = getattr(other, name)[pulled]
+        buf.Q_rad[~kept] = Q[~kept]
+        return Sweep(g, M, Minv, buf.J_points.copy(), buf.p_points.copy(), buf.R_root.copy(), buf.p_root.copy(),
+                     buf.com.copy())
+
+    def _points(self, J_links: np.ndarray, T_links: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Contact-point Jacobians (n, P, 3, nv) and positions (n, P, 3) from their links' (n, L, ...)."""
         T_points = T_links[:, self.point_link]
         offsets = (T_points[..., :3, :3] @ self.point_local[None, :, :, None])[..., 0]
         p_points = offsets + T_points[..., :3, 3]
         Jl = J_links[:, self.point_link]
-        J_points = Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:]
-        return Sweep(g, M, Minv, J_points, p_points, R_root, p_root, com)
+        return Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:], p_points
 
     def _root_placements(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotation and position of the root joint frame, from ``q`` directly (free root) or FK."""

@@ -127,8 +127,9 @@ class DynamicsWorkspace:
             V: (F, nv) velocities.
             A: (F, nv) accelerations.
             inertia: Also compute ``M`` and ``M^-1`` on every frame.
-            slot: Which of the workspace's reused inertia buffers to fill: the ``M`` and ``M^-1``
-                of a sweep stay valid until the next sweep into the same slot.
+            slot: Which of the workspace's reused buffers to fill: with ``inertia``, every array of
+                the sweep but ``g`` is a view of them and stays valid until the next sweep into
+                the same slot (callers keep one evaluation per slot and never write into them).
 
         Returns:
             The stacked quantities.
@@ -177,22 +178,25 @@ class DynamicsWorkspace:
             # the configuration-only quantities of the fresh frames (each frame's arithmetic is its own)
             R, p = self._root_placements(Q[fresh])
             buf.R_root[fresh], buf.p_root[fresh] = R, p
-            buf.com[fresh] = p + (R @ self._com_in_root(M[fresh])[..., None])[..., 0]
-            buf.J_points[fresh], buf.p_points[fresh] = self._points(J_links[fresh], homogeneous(P_links[fresh]))
+            buf.com[fresh] = p + (R @ self._com_in_root(M, fresh)[..., None])[..., 0]
+            buf.J_points[fresh], buf.p_points[fresh] = self._points(J_links, homogeneous(P_links[fresh]), fresh)
         pulled = np.flatnonzero(copied)
         if pulled.size:
             for name in _SlotBuffers.PER_Q:
                 getattr(buf, name)[pulled] = getattr(other, name)[pulled]
         buf.Q_rad[~kept] = Q[~kept]
-        return Sweep(g, M, Minv, buf.J_points.copy(), buf.p_points.copy(), buf.R_root.copy(), buf.p_root.copy(),
-                     buf.com.copy())
+        return Sweep(g, M, Minv, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com)
 
-    def _points(self, J_links: np.ndarray, T_links: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Contact-point Jacobians (n, P, 3, nv) and positions (n, P, 3) from their links' (n, L, ...)."""
+    def _points(self, J_links: np.ndarray, T_links: np.ndarray,
+                frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Contact-point Jacobians (n, P, 3, nv) and positions (n, P, 3) from their links' (n, L, ...).
+
+        ``frames`` picks the rows of ``J_links`` (F, L, 6, nv) that ``T_links`` (n, L, 4, 4) has.
+        """
         T_points = T_links[:, self.point_link]
         offsets = (T_points[..., :3, :3] @ self.point_local[None, :, :, None])[..., 0]
         p_points = offsets + T_points[..., :3, 3]
-        Jl = J_links[:, self.point_link]
+        Jl = J_links[:, self.point_link] if frames is None else J_links[frames[:, None], self.point_link[None, :]]
         return Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:], p_points
 
     def _root_placements(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -210,13 +214,13 @@ class DynamicsWorkspace:
             R[i], p[i] = placement.rotation, placement.translation
         return R, p
 
-    def _com_in_root(self, M: np.ndarray) -> np.ndarray:
-        """Centre of mass in the root frame from the root block of ``M``: ``M[3:6, 0:3] = m [c]x``."""
+    def _com_in_root(self, M: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """Centre of mass in the root frame of some frames from the root block of ``M``: ``M[3:6, 0:3] = m [c]x``."""
         r = int(self.kin.idx_v[0]) if self.kin.character.links[0].joint_type == "free" else -1
         if r < 0:
-            return np.zeros((M.shape[0], 3))
-        mass = M[:, r, r]
-        block = M[:, r + 3:r + 6, r:r + 3]
+            return np.zeros((frames.size, 3))
+        mass = M[frames, r, r]
+        block = M[frames, r + 3:r + 6, r:r + 3]
         return np.stack([block[:, 2, 1], block[:, 0, 2], block[:, 1, 0]], axis=1) / mass[:, None]
 
 

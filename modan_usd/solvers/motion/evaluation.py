@@ -68,7 +68,8 @@ class Evaluator:
     """Evaluates motions of one model under one contact schedule, reusing workspaces and warm starts."""
 
     def __init__(self, kin: KinematicModel, layout: JointLayout, schedule: ContactSchedule,
-                 settings: DistributionSettings | None = None, torque_margin: float = 0.0) -> None:
+                 settings: DistributionSettings | None = None, torque_margin: float = 0.0,
+                 workspace: DynamicsWorkspace | None = None) -> None:
         """Prepare the evaluator.
 
         Args:
@@ -78,6 +79,8 @@ class Evaluator:
             settings: Distribution weights.
             torque_margin: Clip the torques at ``(1 - margin) tau_max`` (the optimization's passes aim a
                 little inside the limits, so that the relaxation's geometric approach ends inside them).
+            workspace: A Pinocchio workspace to share (same model and contact points), e.g. with another
+                evaluator of the same optimization, whose sweeps then reuse each other's frames.
         """
         self.torque_margin = float(torque_margin)
         self.kin, self.layout, self.schedule = kin, layout, schedule
@@ -88,7 +91,7 @@ class Evaluator:
         dynamic = friction_pyramid(env.dynamic_friction, up, self.settings.edges)
         self.edge_dirs = np.where(schedule.sliding[..., None, None], dynamic, static)
         self.weights = root_weights(self.settings)
-        self.workspace = DynamicsWorkspace(kin, schedule.points)
+        self.workspace = workspace if workspace is not None else DynamicsWorkspace(kin, schedule.points)
         # frames of a flight (no contact on the frame and its neighbours): the root's differences are taken
         # at the centre of mass there (finite_differences.root_at_com), which a ballistic flight constrains
         air = ~schedule.active.any(axis=1)

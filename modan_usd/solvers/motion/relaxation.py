@@ -122,7 +122,8 @@ class Relaxation:
         # (and compute_metrics) also moves the limit rows' aims until no joint is over (friction._limit_rows)
         self.evaluator = Evaluator(kin, layout, contacts, replace(options.distribution, limit_updates=0),
                                    options.torque_margin)
-        self.final_evaluator = Evaluator(kin, layout, contacts, options.distribution)
+        self.final_evaluator = Evaluator(kin, layout, contacts, options.distribution,
+                                         workspace=self.evaluator.workspace)
         self.on_ground = ground_points(contacts.points)
         self.targets = planted_targets(contacts, contact_positions(kin, Q, contacts.points), motion.key_mask,
                                        self.up, surface_heights(kin, contacts.points))

@@ -12,6 +12,7 @@ from modan_usd.character.humanoid import build_humanoid
 from modan_usd.character.pinocchio_model import build_model
 from modan_usd.solvers.ik import kernels
 from modan_usd.solvers.ik.sr_inverse import singularity_damping
+from modan_usd.solvers.se3_table import joint_table
 
 unit = st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: 1e-3 < np.linalg.norm(v))
 
@@ -40,7 +41,7 @@ def test_log3_equals_pinocchio_near_zero_and_near_pi(axis, angle):
 def test_placement_table_is_a_live_view_of_the_workspace(kin54):
     model = kin54.model
     data = kin54.create_data()
-    table = kernels.placement_table(model, data)
+    table = joint_table(model, data)
     rng = np.random.default_rng(2)
     for _ in range(3):
         q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))

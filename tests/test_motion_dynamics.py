@@ -175,7 +175,7 @@ def test_sweep_reuses_frames_of_equal_configurations_bit_for_bit():
 
 
 def test_frame_table_is_a_live_view_of_the_frame_placements():
-    from modan_usd.solvers.motion.frame_table import frame_table, homogeneous
+    from modan_usd.solvers.se3_table import frame_table, homogeneous
 
     kin = humanoid()
     data = kin.create_data()

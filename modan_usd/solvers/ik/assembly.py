@@ -22,8 +22,8 @@ import numpy as np
 import pinocchio as pin
 
 from modan_usd.solvers.ik import kernels
-from modan_usd.solvers.ik.kernels import placement_table
 from modan_usd.solvers.ik.tasks import FrameTask, Task
+from modan_usd.solvers.se3_table import joint_table
 
 
 def support_mask(model: pin.Model, joint_id: int) -> np.ndarray:
@@ -85,7 +85,7 @@ class LevelRows:
     def _tables(self, model: pin.Model, data: pin.Data) -> tuple:
         ws = self._workspace
         if ws[0] is not data:  # data.J and the placement table are views of the workspace
-            ws = self._workspace = (data, placement_table(model, data), data.J)
+            ws = self._workspace = (data, joint_table(model, data), data.J)
         return ws
 
     def _frame_rows(self, model: pin.Model, data: pin.Data) -> float:

@@ -16,57 +16,21 @@ one call each:
   ``sigma_min`` estimate and the clamps' multipliers;
 - :func:`chord_single`: the chord correction from the same factorization.
 
-The Cholesky factorization and the triangular solves are written out (m <=
-a few dozen rows): the kernels need the factorization's failure as a flag,
-not an exception, and the regularised retry in the same call.
+The Cholesky factorization and the triangular solves are the written-out
+ones of :mod:`modan_usd.solvers.dense_kernels` (the step needs the
+factorization's failure as a flag and the regularised retry in the same call).
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 
 import numpy as np
-import pinocchio as pin
 from numba import njit
 
+from modan_usd.solvers.dense_kernels import cho_solve, cholesky
+
 GRAM_REGULARIZATION = 1e-12
-
-
-def _table_view(model: pin.Model, data: pin.Data) -> np.ndarray:
-    n = int(model.njoints)
-    address = data.oMi[0].rotation.__array_interface__["data"][0]
-    buffer = (ctypes.c_double * (12 * n)).from_address(address)
-    return np.frombuffer(buffer, dtype=float).reshape(n, 12)
-
-
-_layout_checked = False
-
-
-def _check_layout(model: pin.Model) -> None:
-    """Compare the view with Pinocchio's accessors on a scratch workspace at a random configuration (once)."""
-    global _layout_checked
-    data = pin.Data(model)
-    table = _table_view(model, data)
-    pin.forwardKinematics(model, data, pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq)))
-    for j in range(int(model.njoints)):
-        M = data.oMi[j]
-        if not (np.array_equal(table[j, :9], M.rotation.ravel(order="F"))
-                and np.array_equal(table[j, 9:], M.translation)):
-            raise RuntimeError("unexpected memory layout of pinocchio Data.oMi")
-    _layout_checked = True
-
-
-def placement_table(model: pin.Model, data: pin.Data) -> np.ndarray:
-    """(njoints, 12) view of ``data.oMi``: ``R`` column-major (9), then ``t`` (3), updated in place by FK.
-
-    The view shares the workspace's memory (keep ``data`` alive while using it); ``data`` is not touched.
-    The layout is checked once per process against Pinocchio's own accessors on a scratch workspace; a
-    different layout raises ``RuntimeError``.
-    """
-    if not _layout_checked:
-        _check_layout(model)
-    return _table_view(model, data)
 
 
 @njit(cache=True, nogil=True)
@@ -267,39 +231,6 @@ def count_outside(c: np.ndarray, low: np.ndarray, high: np.ndarray) -> int:
 
 
 @njit(cache=True, nogil=True)
-def _cholesky(G: np.ndarray, m: int, L: np.ndarray) -> bool:
-    for j in range(m):
-        s = G[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 0.0:
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, m):
-            t = G[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / d
-    return True
-
-
-@njit(cache=True, nogil=True)
-def _cho_solve(L: np.ndarray, m: int, b: np.ndarray, x: np.ndarray) -> None:
-    """``x = (L L^T)^-1 b`` (``x`` may be ``b``)."""
-    for i in range(m):
-        s = b[i]
-        for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):
-        s = x[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
-
-
-@njit(cache=True, nogil=True)
 def _to_omega(y: np.ndarray, sph_first: np.ndarray, sph_Jr: np.ndarray) -> None:
     """Rotation-vector increments of the clamped spherical joints to angular velocity: ``y[S] = Jr y[S]``."""
     for s in range(sph_first.shape[0]):
@@ -344,13 +275,13 @@ def solve_single(A: np.ndarray, e: np.ndarray, mu: float, warm: np.ndarray, thre
             G[i, j] = acc
             G[j, i] = acc
             gmax = max(gmax, abs(acc))
-    if not _cholesky(G, m, L):
+    if not cholesky(G, m, L):
         for i in range(m):
             G[i, i] += GRAM_REGULARIZATION * (1.0 + gmax)
-        _cholesky(G, m, L)
+        cholesky(G, m, L)
     # sigma_min: one inverse-iteration step from the last vector (an upper bound that tightens)
     x = warm.copy()
-    _cho_solve(L, m, x, x)
+    cho_solve(L, m, x, x)
     norm = math.sqrt(np.dot(x, x))
     warm_ok = norm > 0.0 and math.isfinite(norm)
     sigma = 0.0
@@ -366,9 +297,9 @@ def solve_single(A: np.ndarray, e: np.ndarray, mu: float, warm: np.ndarray, thre
     if lam2 > 0.0:
         for i in range(m):
             G[i, i] += lam2
-        _cholesky(G, m, L)
+        cholesky(G, m, L)
     z = np.empty(m)
-    _cho_solve(L, m, e2, z)
+    cho_solve(L, m, e2, z)
     for col in range(nv):
         acc = 0.0
         for i in range(m):
@@ -397,7 +328,7 @@ def chord_single(A2: np.ndarray, L: np.ndarray, m: int, e_new: np.ndarray, cols:
                  sph_Jr: np.ndarray, out: np.ndarray) -> None:
     """``out = A2^T (L L^T)^-1 e_new`` with the fixed columns zeroed and the spheres back in angular velocity."""
     z = np.empty(m)
-    _cho_solve(L, m, e_new, z)
+    cho_solve(L, m, e_new, z)
     nv = A2.shape[1]
     for col in range(nv):
         acc = 0.0

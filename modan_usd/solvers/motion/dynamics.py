@@ -32,8 +32,8 @@ import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
-from modan_usd.solvers.motion.frame_table import frame_table, homogeneous
 from modan_usd.solvers.motion.rotations import quat_to_matrix, skew
+from modan_usd.solvers.se3_table import frame_table, homogeneous
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,17 +9,17 @@ set ``S``, one step is
 repeated until ``S' = S`` or ``max_steps``. In NumPy each step is a dozen
 calls on the whole batch (their fixed cost was most of the distribution's
 time at 30 frames); here it is one call for every problem and step. ``A`` is
-symmetric positive definite (``lambda > 0``), so ``A y = b`` is solved by a
-Cholesky factorization written out (r <= a few dozen). The NumPy steps stay
+symmetric positive definite (``lambda > 0``), so ``A y = b`` is solved by
+the written-out Cholesky of :mod:`modan_usd.solvers.dense_kernels`. The NumPy steps stay
 as the reference (:func:`.nnls.active_set_reference`); a test compares both.
 """
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
+
+from modan_usd.solvers.dense_kernels import cho_solve, cholesky
 
 
 @njit(cache=True, nogil=True)
@@ -35,28 +35,11 @@ def _free_solve(B: np.ndarray, b: np.ndarray, free: np.ndarray, lam2: float, A: 
                     s += B[p, j] * B[q, j]
             A[p, q] = s
         A[p, p] += lam2
-    # Cholesky A = L L^T in the lower triangle, then L z = b, L^T y = z
-    for p in range(r):
-        s = A[p, p]
-        for t in range(p):
-            s -= A[p, t] * A[p, t]
-        d = math.sqrt(s)
-        A[p, p] = d
-        for q in range(p + 1, r):
-            s = A[q, p]
-            for t in range(p):
-                s -= A[q, t] * A[p, t]
-            A[q, p] = s / d
-    for p in range(r):
-        s = b[p]
-        for t in range(p):
-            s -= A[p, t] * y[t]
-        y[p] = s / A[p, p]
-    for p in range(r - 1, -1, -1):
-        s = y[p]
-        for t in range(p + 1, r):
-            s -= A[t, p] * y[t]
-        y[p] = s / A[p, p]
+    # Cholesky A = L L^T in place, then A y = b (NaN where A is not positive definite, as sqrt would give)
+    if not cholesky(A, r, A):
+        c[:] = np.nan
+        return
+    cho_solve(A, r, b, y)
     for j in range(m):
         s = 0.0
         if free[j]:

@@ -215,34 +215,55 @@ def optimize_job(stage: Any, character: Any, *, max_iter: int = 100, relaxation:
     check_options(kin_main, Motion(codes / tcps, Q, is_key, tcps / step), options)  # bad settings fail now
 
     def work(job: Job) -> MotionOutcome:
-        from modan_usd.solvers.motion import (
-            OptimizeStatus,
-            compute_metrics,
-            foot_contact_points,
-            optimize_motion,
-            schedule_from_intervals,
-        )
-
-        kin = build_model(character)
         motion = Motion(codes / tcps, Q, is_key, tcps / step)
-        contacts = (schedule_from_intervals(foot_contact_points(kin), motion.times_s, intervals)
-                    if intervals else None)
-        keys = motion.keyframes() if motion.key_mask.sum() >= 2 else None
-        job.report(0.0, "measuring the input")
-        before = compute_metrics(kin, motion, contacts, reference=keys).as_dict()
-        passes = [0]
-
-        def progress(record: Any) -> None:
-            passes[0] += 1
-            job.report(passes[0] / max_iter, f"pass {passes[0]}/{max_iter}")
-
-        result = optimize_motion(kin, motion, contacts, options, progress=progress)
-        after = compute_metrics(kin, result.motion, result.contacts, reference=keys).as_dict()
-        diverged = result.status is OptimizeStatus.DIVERGED or not np.isfinite(result.motion.Q).all()
+        result, before, after, write = run_optimize(job, character, motion, intervals, options, "", keys_reference=True)
         return MotionOutcome("optimize", motion.times_s * tcps, result.motion.Q, result.message, before, after,
-                             result, write=not diverged)
+                             result, write=write)
 
     return work
+
+
+def run_optimize(job: Job, character: Any, motion: Any, intervals: Any, options: Any, what: str, *,
+                 keys_reference: bool) -> tuple[Any, dict, dict, bool]:
+    """``modan optimize``'s solver on ``motion`` inside a job (worker thread), with progress and metrics.
+
+    Args:
+        job: The running job (progress goes to it).
+        character: The character (its own kinematic model is built here, for this thread).
+        motion: The :class:`~modan_usd.solvers.motion.Motion` to optimize.
+        intervals: The stage's contact intervals (``None``: detected at the keys).
+        options: Checked :class:`~modan_usd.solvers.motion.OptimizeOptions`.
+        what: Prefix of the progress messages (e.g. ``"span 2: "``).
+        keys_reference: Measure the key deviation against the motion's keys.
+
+    Returns:
+        ``(result, metrics_before, metrics_after, write)``; ``write`` is false for a diverged run.
+    """
+    from modan_usd.character.pinocchio_model import build_model
+    from modan_usd.solvers.motion import (
+        OptimizeStatus,
+        compute_metrics,
+        foot_contact_points,
+        optimize_motion,
+        schedule_from_intervals,
+    )
+
+    kin = build_model(character)
+    contacts = schedule_from_intervals(foot_contact_points(kin), motion.times_s, intervals) if intervals else None
+    keys = motion.keyframes() if keys_reference and motion.key_mask.sum() >= 2 else None
+    job.report(0.0, f"{what}measuring the input")
+    before = compute_metrics(kin, motion, contacts, reference=keys).as_dict()
+    passes = [0]
+    max_iter = options.max_iter
+
+    def progress(record: Any) -> None:
+        passes[0] += 1
+        job.report(passes[0] / max_iter, f"{what}pass {passes[0]}/{max_iter}")
+
+    result = optimize_motion(kin, motion, contacts, options, progress=progress)
+    after = compute_metrics(kin, result.motion, result.contacts, reference=keys).as_dict()
+    diverged = result.status is OptimizeStatus.DIVERGED or not np.isfinite(result.motion.Q).all()
+    return result, before, after, not diverged
 
 
 def apply_outcome(stage: Any, kin: Any, outcome: MotionOutcome) -> bool:

@@ -19,12 +19,12 @@ to the range), as a :class:`~modan_usd_viewer.jobs.Job`:
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from modan_usd.errors import InputError
-from modan_usd_viewer.jobs import Job, MotionOutcome
+from modan_usd_viewer.jobs import Job, MotionOutcome, run_optimize
 
 if TYPE_CHECKING:
     from modan_usd_viewer.state import Document
@@ -71,32 +71,12 @@ def span_optimize_job(doc: Document, index: int, *, max_iter: int = 30) -> Calla
     label = spans[index].label
 
     def work(job: Job) -> MotionOutcome:
-        from modan_usd.solvers.motion import (
-            OptimizeStatus,
-            compute_metrics,
-            foot_contact_points,
-            optimize_motion,
-            schedule_from_intervals,
-        )
-
-        kin = build_model(character)
         motion = Motion(codes / tcps, Q, is_key, tcps)
-        contacts = schedule_from_intervals(foot_contact_points(kin), motion.times_s, intervals) if intervals else None
-        job.report(0.0, f"measuring span {index + 1}")
-        before = compute_metrics(kin, motion, contacts).as_dict()
-        passes = [0]
-
-        def progress(record: Any) -> None:
-            passes[0] += 1
-            job.report(passes[0] / max_iter, f"span {index + 1}: pass {passes[0]}/{max_iter}")
-
-        result = optimize_motion(kin, motion, contacts, options, progress=progress)
-        after = compute_metrics(kin, result.motion, result.contacts).as_dict()
-        diverged = result.status is OptimizeStatus.DIVERGED or not np.isfinite(result.motion.Q).all()
+        result, before, after, write = run_optimize(job, character, motion, intervals, options, f"span {index + 1}: ",
+                                                    keys_reference=False)
         message = f"span {index + 1} ({label}) frames {codes[0]:g}..{codes[-1]:g}: {result.message}"
-        return MotionOutcome(
-            "optimize_span", codes, result.motion.Q, message, before, after, None, write=not diverged, span_index=index
-        )
+        return MotionOutcome("optimize_span", codes, result.motion.Q, message, before, after, None, write=write,
+                             span_index=index)
 
     return work
 

@@ -141,17 +141,25 @@ def pins_panel(app: App) -> None:
     imgui.end_table()
 
 
-def autosave_modal(app: App) -> None:
-    """Offer an autosave newer than the layer (left by a crash or a quit): Restore or Discard."""
-    title = "Unsaved edits found"
-    if not app.autosave_offer:
-        if imgui.is_popup_open(title) and imgui.begin_popup_modal(title)[0]:  # decided elsewhere (a script)
+def _modal(title: str, wanted: bool) -> bool:
+    """Open (or keep open) the modal ``title`` while ``wanted``; whether its body is to be drawn now.
+
+    A modal no longer wanted (decided elsewhere, e.g. by a script) is closed. When this returns ``True``
+    the caller draws the body and ends it with ``imgui.end_popup()``.
+    """
+    if not wanted:
+        if imgui.is_popup_open(title) and imgui.begin_popup_modal(title)[0]:
             imgui.close_current_popup()
             imgui.end_popup()
-        return
+        return False
     if not imgui.is_popup_open(title):
         imgui.open_popup(title)
-    if not imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+    return bool(imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0])
+
+
+def autosave_modal(app: App) -> None:
+    """Offer an autosave newer than the layer (left by a crash or a quit): Restore or Discard."""
+    if not _modal("Unsaved edits found", bool(app.autosave_offer)):
         return
     path = app.doc.autosave_path()
     imgui.text(f"{path.name} beside the layer is newer than {app.doc.layer_path.name}")
@@ -171,15 +179,7 @@ def autosave_modal(app: App) -> None:
 
 def save_as_modal(app: App) -> None:
     """The layer cannot be written (read-only, or the save failed): say why and take another path."""
-    title = "Save the layer to another path"
-    if not app.save_as_open:
-        if imgui.is_popup_open(title) and imgui.begin_popup_modal(title)[0]:  # decided elsewhere (a script)
-            imgui.close_current_popup()
-            imgui.end_popup()
-        return
-    if not imgui.is_popup_open(title):
-        imgui.open_popup(title)
-    if not imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)[0]:
+    if not _modal("Save the layer to another path", bool(app.save_as_open)):
         return
     imgui.text(app.doc.read_only or f"{app.doc.layer_path} could not be written")
     imgui.text("The edits are kept. Save them to another layer file (it sublayers the stage as the first did):")

@@ -145,6 +145,13 @@ def test_count_outside_counts_the_box_violations(values):
     assert kernels.count_outside(c, low, high) == int(np.sum((c < low) | (c > high)))
 
 
+@given(st.lists(st.tuples(st.sampled_from([-1.0, 1.0]), st.floats(-1e-6, 1e-6)), max_size=12))
+def test_count_pulling_counts_the_wrong_signed_multipliers(clamps):
+    sides = np.array([s for s, _ in clamps])
+    g = np.array([v for _, v in clamps])
+    assert kernels.count_pulling(sides, g, 1e-12) == int(np.sum(sides * g > 1e-12))
+
+
 def test_joint_step_and_bounds_helpers():
     winv = np.array([1.0, 0.5, 2.0])
     dq = np.empty(3)

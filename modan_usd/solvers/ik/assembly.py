@@ -42,6 +42,9 @@ class LevelRows:
     Attributes:
         tasks: The level's tasks.
         rows: Rows written by the last :meth:`update`.
+        frames: The level's frame tasks, in the order of ``state``'s rows.
+        state: (n_frames, 5) their residuals after the last update (position m, orientation rad) and world point
+            (m); each frame task's own state is a view of its row.
     """
 
     def __init__(self, model: pin.Model, tasks: tuple[Task, ...], winv_sqrt: np.ndarray) -> None:
@@ -60,12 +63,12 @@ class LevelRows:
         self.rows = 0
         # the frame tasks' batched buffers (bound into the tasks) and the kernels' index arrays
         nt = len(frames)
-        self._frames = frames
-        self._state = np.zeros((nt, 5))
+        self.frames = frames
+        self.state = np.zeros((nt, 5))
         self._target_p = np.zeros((nt, 3))
         self._target_R = np.zeros((nt, 3, 3))
         for k, t in enumerate(frames):
-            t.bind(self._state[k], self._target_p[k], self._target_R[k])
+            t.bind(self.state[k], self._target_p[k], self._target_R[k])
         self._joint = np.array([t.joint_id for t in frames], dtype=np.intp)
         self._p_joint = np.array([t._p_joint for t in frames]).reshape(nt, 3)
         self._R_jf = np.array([t._R_joint_frame for t in frames]).reshape(nt, 3, 3)
@@ -92,7 +95,7 @@ class LevelRows:
         """The frame tasks' rows; returns their squared norm."""
         max_p, max_r, sq = kernels.frame_rows(
             self._tables(model, data)[1], self._joint, self._p_joint, self._R_jf, self._target_p, self._target_R,
-            self._pos_row, self._rot_row, self._s_pos, self._s_rot, self._e, self._state)
+            self._pos_row, self._rot_row, self._s_pos, self._s_rot, self._e, self.state)
         self._max_errors = (max_p, max_r)
         return sq
 
@@ -102,7 +105,7 @@ class LevelRows:
 
     def update(self, model: pin.Model, data: pin.Data, q: np.ndarray) -> float:
         """Write every task's error rows (after forward kinematics); return half their squared norm."""
-        sq = self._frame_rows(model, data) if self._frames else 0.0
+        sq = self._frame_rows(model, data) if self.frames else 0.0
         if not self._others:
             self.rows = self._nf
             return 0.5 * sq
@@ -122,7 +125,7 @@ class LevelRows:
 
         Returns ``None`` when the task is not a frame task of this level (then use :meth:`update`).
         """
-        if task not in self._frames:
+        if task not in self.frames:
             return None
         sq = self._frame_rows(model, data)
         if not self._others:
@@ -141,7 +144,7 @@ class LevelRows:
         nf = self._nf
         if nf:
             A_f = self._A_f if self._others else np.empty((nf, model.nv))
-            kernels.frame_jacobian(self._tables(model, data)[2], self._src, self._state, self._pos_task, self._scale,
+            kernels.frame_jacobian(self._tables(model, data)[2], self._src, self.state, self._pos_task, self._scale,
                                    A_f)
             if not self._others:
                 return A_f, self._e[:nf]

@@ -221,6 +221,16 @@ def at_bounds(c: np.ndarray, low: np.ndarray, high: np.ndarray, index: np.ndarra
 
 
 @njit(cache=True, nogil=True)
+def count_pulling(sides: np.ndarray, g: np.ndarray, tolerance: float) -> int:
+    """Number of clamps whose bound pulls the solution inwards: ``side_k g_k > tolerance``."""
+    n = 0
+    for k in range(g.shape[0]):
+        if sides[k] * g[k] > tolerance:
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
 def count_outside(c: np.ndarray, low: np.ndarray, high: np.ndarray) -> int:
     """Number of entries of ``c`` below ``low`` or above ``high``."""
     n = 0

@@ -84,7 +84,7 @@ class PrioritizedStep:
         # the single-level kernel's buffers per row count, and the fixed-column arrays of an empty clamp set
         self._buffers: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._no_clamps = (np.zeros(0, dtype=np.intp), np.ones(self.nv), np.zeros(0), np.zeros(0, dtype=np.intp),
-                           np.zeros((0, 3, 3)), [])
+                           np.zeros((0, 3, 3)), np.zeros(0))
         self.last_trial: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
         self.last_step = 0.0
         if limits is not None:
@@ -142,7 +142,7 @@ class PrioritizedStep:
         released: set[int] = set()
         fixed = self._no_clamps
         for _ in range(self._max_rounds):
-            fixed = self._fixed_columns(c, mine) if mine else self._no_clamps
+            fixed = self._fixed_columns(c, mine, level) if mine else self._no_clamps
             cols, keep, y_fix, sph_first, sph_Jr, sides = fixed
             y = np.empty(self.nv)
             g = np.empty(cols.shape[0])
@@ -158,8 +158,8 @@ class PrioritizedStep:
                 for i in new:
                     mine[i] = self._bound(i, c_trial)  # type: ignore[arg-type]
                 continue
-            if cols.shape[0]:
-                free = [i for i, side, gi in zip(mine, sides, g.tolist(), strict=True)
+            if cols.shape[0] and kernels.count_pulling(sides, g, RELEASE_TOLERANCE):
+                free = [i for i, side, gi in zip(mine, sides.tolist(), g.tolist(), strict=True)
                         if side * gi > RELEASE_TOLERANCE and i not in released]
                 if free:
                     for i in free:
@@ -168,7 +168,12 @@ class PrioritizedStep:
                     continue
             break
         self._chord = (k, m, fixed)
-        return StepResult(q_trial, c_trial, y, {i: (b, level) for i, b in mine.items()}, dls.last_lambda2, [y])
+        layout = self._fix_layout
+        if mine and layout is not None and layout[0] == tuple(mine.items()) and layout[-1][0] == level:
+            clamps = dict(layout[-1][1])  # the clamp set of the last layout: its dict made once
+        else:
+            clamps = {i: (b, level) for i, b in mine.items()}
+        return StepResult(q_trial, c_trial, y, clamps, dls.last_lambda2, [y])
 
     @property
     def chord_level(self) -> int | None:
@@ -212,7 +217,7 @@ class PrioritizedStep:
         low_list, high_list = self.limits.low_list, self.limits.high_list  # type: ignore[union-attr]
         return {(i if i >= 0 else -1 - i): (low_list[i] if i >= 0 else high_list[-1 - i]) for i in index[:n].tolist()}
 
-    def _fixed_columns(self, c: np.ndarray, mine: dict[int, float]) -> tuple:
+    def _fixed_columns(self, c: np.ndarray, mine: dict[int, float], level: int) -> tuple:
         """The clamped coordinates as fixed columns, for :func:`~modan_usd.solvers.ik.kernels.solve_single`.
 
         Returns:
@@ -224,9 +229,9 @@ class PrioritizedStep:
         """
         key = tuple(mine.items())
         layout = self._fix_layout
-        if layout is None or layout[0] != key:  # the clamp set changed: its static layout, made once
-            layout = self._fix_layout = (key, *self._clamp_layout(mine))
-        _, cols, clamped, bounds, weights, sides, sph_first, sph_coord, keep = layout
+        if layout is None or layout[0] != key or layout[-1][0] != level:  # a new clamp set: its layout, made once
+            layout = self._fix_layout = (key, *self._clamp_layout(mine), (level, {i: (b, level) for i, b in key}))
+        _, cols, clamped, bounds, weights, sides, sph_first, sph_coord, keep, _ = layout
         y_fix = np.empty(cols.shape[0])
         sph_Jr = np.empty((sph_first.shape[0], 3, 3))
         kernels.fixed_steps(c, clamped, bounds, weights, sph_coord, y_fix, sph_Jr)
@@ -256,7 +261,7 @@ class PrioritizedStep:
         keep = np.ones(self.nv)
         keep[cols] = 0.0
         return (np.array(cols, dtype=np.intp), np.array(list(mine), dtype=np.intp), np.array(list(mine.values())),
-                np.array(weights), sides, np.array([S.start for S, _ in spheres], dtype=np.intp),
+                np.array(weights), np.array(sides), np.array([S.start for S, _ in spheres], dtype=np.intp),
                 np.array([start for _, start in spheres], dtype=np.intp), keep)
 
     def _levels(self, q: np.ndarray, c: np.ndarray | None, active: list[int],

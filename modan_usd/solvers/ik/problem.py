@@ -65,7 +65,7 @@ def finite_vector(value: object, size: int, what: str) -> np.ndarray:
         raise InputError(f"{what} must be {size} numbers; got {value!r}") from None
     if array.shape != (size,):
         raise InputError(f"{what} must have {size} entries; got shape {array.shape}")
-    if not np.isfinite(array).all():
+    if not math.isfinite(array.sum()) and not np.isfinite(array).all():  # a finite sum says it at once
         raise InputError(f"{what} contains NaN or inf: {array.tolist()}")
     return array
 

@@ -103,7 +103,9 @@ class IkReport:
     records: tuple[IterationRecord, ...] = ()
     start_projected: bool = False
     cost_per_level: tuple[float, ...] = ()
+    # per condition (index, label, level, importance, hard), and its (position m, orientation rad) residuals
     raw_residuals: tuple[tuple, ...] = field(default=(), repr=False)
+    raw_errors: np.ndarray | None = field(default=None, repr=False)
     tolerances: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
     limit_state: tuple | None = field(default=None, repr=False)
 
@@ -112,7 +114,8 @@ class IkReport:
         """One entry per condition, in the order given."""
         tp, tr = self.tolerances
         out = []
-        for index, label, level, importance, pos, rot, hard in self.raw_residuals:
+        errors = [] if self.raw_errors is None else self.raw_errors.tolist()
+        for (index, label, level, importance, hard), (pos, rot) in zip(self.raw_residuals, errors, strict=True):
             if not hard:
                 out.append(ConditionResidual(index, label, level, importance, pos, rot, True))
                 continue

@@ -86,6 +86,16 @@ class IkSolver:
         tol2 = (0.1 * opts.position_tolerance_m) ** 2
         self._floor = [0.5 * sum(t.importance * tol2 for t in level if t.hard) + 1e-14 for level in problem.levels]
         self._merit_weights = [PRIORITY_WEIGHT ** k for k in range(len(problem.levels))]
+        # the report: each condition's static entry, the tasks evaluated only for it (switched off), and where the
+        # frame tasks' residuals live (rows of the levels' state buffers, gathered in one copy)
+        tasks = problem.tasks
+        self._report_static = tuple((i, t.label, t.level, t.importance, t.hard) for i, t in enumerate(tasks))
+        self._report_refresh = [t for t in tasks if t.importance == 0.0 or t.max_rows == 0]
+        sources = [rows for rows in self.levels if rows.frames]
+        order = [t for rows in sources for t in rows.frames]
+        self._report_sources = [rows.state for rows in sources]
+        perm = [order.index(t) for t in tasks] if tasks and len(order) == len(tasks) else None
+        self._report_perm = None if perm is None else (slice(None) if perm == sorted(perm) else np.array(perm))
         self._drift = [0.5 * sum(t.importance for t in level if t.hard) * DRIFT_M ** 2 for level in problem.levels]
         self._tol_p = opts.position_tolerance_m
         self._tol_r = opts.orientation_tolerance_rad
@@ -246,17 +256,21 @@ class IkSolver:
         iterations = stalls = 0
         warm: Clamps = self._warm
         log = opts.record_iterations or opts.log is not None
+        drift0, floor0 = self._drift[0], self._floor[0]
         if costs is None:
             costs = self.evaluate(q)
         for it in range(max_iterations + 1):
             accepted = True
             if pending is not None:
                 q_old, c_old, costs_old, predicted = pending
-                if n_active == 1:
+                if n_active == 1:  # the scalar forms of _merit, _acceptable and _stalled
                     merit_old, merit = costs_old[0], costs[0]
+                    allowance = drift0 if merit_old <= drift0 else DRIFT_RELATIVE * merit_old
+                    acceptable = merit <= merit_old + allowance + floor0
                 else:
                     merit_old, merit = self._merit(costs_old[:n_active]), self._merit(costs[:n_active])
-                if not self._acceptable(costs[:n_active], costs_old[:n_active]):  # reject, raise the trust damping
+                    acceptable = self._acceptable(costs[:n_active], costs_old[:n_active])
+                if not acceptable:  # reject, raise the trust damping
                     accepted = False
                     q, c = q_old, c_old
                     costs = self.evaluate(q)
@@ -270,8 +284,12 @@ class IkSolver:
                             mu = max(2.0 * mu, MU_START)
                     nu = 2.0
                     # a stall only counts while the trust region does not restrict the step
-                    stalls = stalls + 1 if mu <= 10.0 * MU_START and self._stalled(
-                        costs[:n_active], costs_old[:n_active]) else 0
+                    if mu > 10.0 * MU_START:
+                        stalls = 0
+                    elif n_active == 1:
+                        stalls = stalls + 1 if abs(merit_old - merit) <= FTOL * merit_old + floor0 else 0
+                    else:
+                        stalls = stalls + 1 if self._stalled(costs[:n_active], costs_old[:n_active]) else 0
             hard_met = self._hard_met(n_active)
             if hard_met and accepted and (not soft or step_size < opts.step_tolerance):
                 status = IkStatus.CONVERGED
@@ -361,15 +379,19 @@ class IkSolver:
     def _report(self, q: np.ndarray, c: np.ndarray | None, status: IkStatus, iterations: int,
                 records: list[IterationRecord], costs: list[float]) -> IkReport:
         problem = self.problem
-        raw = []
-        for index, task in enumerate(problem.tasks):
-            if task.importance == 0.0 or task.max_rows == 0:  # switched off: its residual all the same
-                task.update(self.model, self.data, q, self._scratch_e)
-            raw.append((index, task.label, task.level, task.importance, task.err_pos_m, task.err_rot_rad, task.hard))
+        for task in self._report_refresh:  # switched off: its residual all the same
+            task.update(self.model, self.data, q, self._scratch_e)
+        perm = self._report_perm
+        if perm is not None:  # every condition is a frame task of a level: one gather of their residuals
+            sources = self._report_sources
+            state = sources[0] if len(sources) == 1 else np.concatenate(sources)
+            errors = state[perm, :2].copy()  # perm: the identity as a slice, or an index array
+        else:
+            errors = np.array([(t.err_pos_m, t.err_rot_rad) for t in problem.tasks]).reshape(-1, 2)
         limits = self.limits
-        state = None if c is None else (c, limits.low, limits.high, limits.names)
-        return IkReport(status, iterations, tuple(records), problem.start_projected, tuple(costs), tuple(raw),
-                        (self._tol_p, self._tol_r), state)
+        limit_state = None if c is None else (c, limits.low, limits.high, limits.names)
+        return IkReport(status, iterations, tuple(records), problem.start_projected, tuple(costs), self._report_static,
+                        errors, (self._tol_p, self._tol_r), limit_state)
 
 
 def solve_ik(kin: KinematicModel, q0: np.ndarray, conditions: Sequence[Condition],

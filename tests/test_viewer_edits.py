@@ -168,6 +168,48 @@ def test_stage_pins_load_and_their_priority_goes_into_the_layer(pinned_walk, tmp
     assert set(pins) == {"HandPin", "FootContact"} and sha(pinned_walk) == before
 
 
+def test_a_stage_pin_holds_its_point_target_and_mode_inside_its_time_range_only(walk):
+    """The drag uses a stage pin as stored, like `modan pose`: the point on the link, the target, the mode and the
+    time range (outside it the link is free)."""
+    from modan_usd.character.annotations import StoredPin
+    from modan_usd.character.pinocchio_model import link_placements
+    from modan_usd_viewer.drag import PinPriority, PoseDrag
+
+    doc = Document(walk)
+    q0, names = doc.base_q(5), list(doc.link_names)
+    hand, point = names.index("LeftHand"), np.array([0.05, 0.0, 0.0])
+
+    def hand_point(q):
+        T = link_placements(doc.kin, q)[hand]
+        return T[:3, :3] @ point + T[:3, 3]
+
+    target = hand_point(q0) + np.array([0.0, 0.05, 0.08])
+    stored = {"LeftHand": StoredPin("HandPin", "LeftHand", mode="position", point_m=point, p_world_target_m=target,
+                                    start_time=4.0, end_time=8.0)}
+    pins = ("LeftFoot", "RightFoot", "LeftHand")
+    prio = {"LeftHand": PinPriority(0, 1.0)}
+    inside = PoseDrag(doc.kin, q0, "RightHand", pins, priorities=prio, stored=stored, time=5.0)
+    assert inside.held_at(5.0) == pins and inside.held_at(9.0) == ("LeftFoot", "RightFoot")
+    q = inside.move(inside.start_m + np.array([0.0, 0.05, 0.05]))
+    assert inside.report.converged
+    np.testing.assert_allclose(hand_point(q), target, atol=1e-4)  # the stored point reaches the stored target
+    R0, R = (link_placements(doc.kin, x)[hand, :3, :3] for x in (q0, q))
+    assert np.linalg.norm(R0.T @ R - np.eye(3)) > 1e-3  # position mode: the orientation is free
+    outside = PoseDrag(doc.kin, q0, "RightHand", pins, priorities=prio, stored=stored, time=9.0)
+    q = outside.move(outside.start_m + np.array([0.0, 0.05, 0.05]))
+    assert np.linalg.norm(hand_point(q) - target) > 0.05  # outside its range the stage pin does not hold
+    recorded = inside.solve_over(q0, np.array([0.0, 0.05, 0.05]), 6.0)  # recording: the frame's time decides
+    np.testing.assert_allclose(hand_point(recorded), target, atol=1e-4)
+
+
+def test_the_app_passes_its_stage_pins_to_the_drag(pinned_walk):
+    from modan_usd_viewer.app import App
+
+    app = App(Document(pinned_walk))
+    assert set(app.stage_pins) == {"LeftHand"} and app.stage_pins["LeftHand"].name == "HandPin"
+    np.testing.assert_allclose(app.stage_pins["LeftHand"].p_world_target_m, [0.4, 1.1, 0.3], atol=1e-6)
+
+
 # ----------------------------------------------------------------- autosave offered on the next start
 
 

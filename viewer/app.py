@@ -84,9 +84,11 @@ class App(EditActions, MotionActions, SavingActions):
         self.widget_rects: dict[str, tuple[float, float, float, float]] = {}
         self._last_autosave = time.monotonic()
         self.stage_pin_names: dict[str, str] = {}  # link -> ModanPin prim name, for the stage's own pins
+        self.stage_pins: dict[str, Any] = {}  # link -> its StoredPin (the first one on the stage per link)
         for pin in doc.posing_pins():
             if pin.link not in self.stage_pin_names:
                 self.stage_pin_names[pin.link] = pin.name
+                self.stage_pins[pin.link] = pin
                 self.state.pins.add(pin.link)
                 self.state.pin_priorities[pin.link] = PinPriority(pin.level, pin.importance)
         self._build_scene()

@@ -32,6 +32,7 @@ class EditActions:
     recording_drag: bool
     optimize_after_recording: bool
     stage_pin_names: dict[str, str]
+    stage_pins: dict[str, Any]
     run_span_optimize: Any  # the motion actions' method
 
     def _refresh(self) -> None:  # provided by the app
@@ -50,7 +51,8 @@ class EditActions:
             s.playing = False
             s.time = rec.snap(s.time)
         q0 = self.doc.current_q(s.time)
-        self.drag = PoseDrag(self.doc.kin, q0, link, s.pins, priorities=s.pin_priorities)
+        self.drag = PoseDrag(self.doc.kin, q0, link, s.pins, priorities=s.pin_priorities, stored=self.stage_pins,
+                             time=s.time)
         self.drag_source = "mouse"
         w, h = self.viewport.size
         self.grab_m = point_on_view_plane(camera, w, h, x, y, self.drag.start_m)
@@ -64,7 +66,7 @@ class EditActions:
         assert self.drag is not None
         s, rec = self.state, self.doc.recording
         if self.recording_drag and s.playing:
-            self.live_q = self.drag.solve_over(self.doc.base_q(s.time), offset_m)
+            self.live_q = self.drag.solve_over(self.doc.base_q(s.time), offset_m, s.time)
             rec.add(s.time, self.live_q)
         elif moved and not self.recording_drag:
             self.live_q = self.drag.move(self.drag.start_m + offset_m)

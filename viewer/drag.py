@@ -47,6 +47,11 @@ class PoseDrag:
         options: IK options (default: at most 20 iterations per move).
         priorities: Level and importance per pinned link (default :class:`PinPriority`).
         orient: Also drive the link's orientation (a gizmo drag); it starts at the link's current one.
+        stored: The stage's posing pins per link (:class:`~modan_usd.character.annotations.StoredPin`): such a
+            link is held as its pin says (point on the link, position / orientation / both, the stored target if
+            it has one) and only at the time codes of the pin's range; its level and importance are still
+            ``priorities``' (the Pins panel's, written into the layer).
+        time: Time code of a still-frame drag (which stage pins hold).
     """
 
     def __init__(
@@ -59,6 +64,8 @@ class PoseDrag:
         *,
         priorities: Mapping[str, PinPriority] | None = None,
         orient: bool = False,
+        stored: Mapping[str, Any] | None = None,
+        time: float = 0.0,
     ) -> None:
         from modan_usd.character.pinocchio_model import link_placements
         from modan_usd.solvers.ik import Drag, DragSession, IkOptions
@@ -66,6 +73,7 @@ class PoseDrag:
         self.kin, self.link = kin, link
         self.pins = tuple(p for p in pins if p != link)
         self.priorities = dict(priorities or {})
+        self.stored = dict(stored or {})
         self.options = options or IkOptions(max_iterations=20)
         names = [lk.name for lk in kin.character.links]
         self.index = names.index(link)
@@ -75,18 +83,29 @@ class PoseDrag:
         self.start_R = T[:3, :3].copy()
         self.orient = orient
         drag = Drag(link, p_world_target_m=self.start_m, R_world_target=self.start_R if orient else None)
-        self.session = DragSession(kin, q0, [*self._pin_conditions(), drag], self.options)
+        self.session = DragSession(kin, q0, [*self._pin_conditions(time), drag], self.options)
         self.q = np.asarray(q0, dtype=float).copy()
         self.report: Any = None
 
-    def _pin_conditions(self) -> list[Any]:
+    def _pin_conditions(self, time: float) -> list[Any]:
+        """The pins holding at ``time``: the viewer's own where the link is, the stage's as stored."""
         from modan_usd.solvers.ik import Pin
 
         out = []
         for p in self.pins:
             prio = self.priorities.get(p, PinPriority())
-            out.append(Pin(p, level=int(prio.level), importance=float(prio.importance)))
+            extra = {"level": int(prio.level), "importance": float(prio.importance)}
+            sp = self.stored.get(p)
+            if sp is None:
+                out.append(Pin(p, **extra))
+            elif sp.active_at(time):
+                out.append(Pin(p, sp.hold, point_m=sp.point_m, p_world_target_m=sp.p_world_target_m,
+                               R_world_target=sp.R_world_target, **extra))
         return out
+
+    def held_at(self, time: float) -> tuple[str, ...]:
+        """The pinned links that hold at ``time`` (a stage pin only inside its time range)."""
+        return tuple(p for p in self.pins if p not in self.stored or self.stored[p].active_at(time))
 
     def move(self, p_world_target_m: np.ndarray, R_world_target: np.ndarray | None = None) -> np.ndarray:
         """Still frame: move the target (and the orientation, for an ``orient`` drag); returns the new pose."""
@@ -94,12 +113,13 @@ class PoseDrag:
         self.q, self.report = self.session.move(np.asarray(p_world_target_m, dtype=float), R)
         return self.q
 
-    def solve_over(self, q_base: np.ndarray, offset_m: np.ndarray) -> np.ndarray:
+    def solve_over(self, q_base: np.ndarray, offset_m: np.ndarray, time: float = 0.0) -> np.ndarray:
         """Recording: the pose at a played frame, the link moved by ``offset_m`` from its base place.
 
         Args:
             q_base: (nq,) the base motion at this frame.
             offset_m: (3,) where the mouse has moved the link relative to the grab, m.
+            time: The frame's time code (which stage pins hold).
 
         Returns:
             (nq,) the pose with the pins at their base places and the posture towards ``q_base``.
@@ -109,7 +129,7 @@ class PoseDrag:
 
         p_base = link_placements(self.kin, q_base, self._data)[self.index, :3, 3]
         conditions = [
-            *self._pin_conditions(),
+            *self._pin_conditions(time),
             Drag(self.link, p_world_target_m=p_base + offset_m),
             Posture(reference=np.asarray(q_base, dtype=float)),
         ]

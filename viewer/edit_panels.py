@@ -8,7 +8,7 @@ click them (``{"mouse_to_widget": "mute:0"}``).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from imgui_bundle import imgui
 
@@ -110,7 +110,7 @@ def pins_panel(app: App) -> None:
         if imgui.small_button(f"x##{name}"):
             state.toggle_pin(name)
         imgui.table_next_column()
-        imgui.text(name + (" (stage)" if name in app.stage_pin_names else ""))
+        imgui.text(name + _stage_pin_note(app.stage_pins.get(name), state.time))
         imgui.table_next_column()
         imgui.set_next_item_width(-1)
         changed, level = imgui.input_int(f"##level{name}", prio.level, 1, 1)
@@ -243,3 +243,12 @@ def key_handles(app: App, lo: imgui.ImVec2, hi: imgui.ImVec2) -> None:
             else:
                 app.move_key(t, target)
     imgui.set_cursor_screen_pos(after)
+
+
+def _stage_pin_note(pin: Any, time: float) -> str:
+    """" (stage)" for a stage pin that holds at ``time``; its time range when it does not."""
+    if pin is None:
+        return ""
+    if pin.active_at(time):
+        return " (stage)"
+    return f" (stage, holds at t {pin.start_time:g}..{pin.end_time:g})"

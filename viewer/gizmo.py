@@ -140,7 +140,8 @@ class GizmoController:
         s.playing = False
         s.time = app.doc.recording.snap(s.time)
         q0 = app.doc.current_q(s.time)
-        app.drag = PoseDrag(app.doc.kin, q0, link, s.pins, priorities=s.pin_priorities, orient=self.mode == "rotate")
+        app.drag = PoseDrag(app.doc.kin, q0, link, s.pins, priorities=s.pin_priorities, orient=self.mode == "rotate",
+                            stored=app.stage_pins, time=s.time)
         app.drag_source = "gizmo"
         app.recording_drag = False
         app.live_q = q0

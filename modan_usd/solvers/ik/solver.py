@@ -339,6 +339,8 @@ class IkSolver:
     @staticmethod
     def _predicted(mats: list[tuple[np.ndarray, np.ndarray] | None], y: np.ndarray) -> float:
         """Decrease of the merit predicted by the levels' linear models for the step ``y``."""
+        if len(mats) == 1:  # one level: its own decrease
+            return kernels.predicted_decrease(mats[0][0], mats[0][1], y) if mats[0] is not None else 0.0
         out = 0.0
         weight = 1.0
         for m in mats:

@@ -177,9 +177,10 @@ def test_real_x_input_orbits_the_camera(walk, tmp_path):
             pytest.skip(f"Xvfb did not start on {display}")
         env["DISPLAY"] = display
         shots = {}
-        for name, orbit in (("still", False), ("orbit", True)):  # 400 frames: the drag ends well before (fast frames)
+        # not playing: the still view is the same at any frame; 1200 frames outlast the drag even on a loaded machine
+        for name, orbit, frames in (("still", False, "60"), ("orbit", True, "1200")):
             shot = tmp_path / f"{name}.png"
-            proc = subprocess.Popen([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk), "--frames", "400",
+            proc = subprocess.Popen([sys.executable, "-m", "modan_usd.cli.main", "view", str(walk), "--frames", frames,
                                      "--screenshot", str(shot)], env=env, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
             if orbit:

@@ -36,10 +36,10 @@ FLIGHT = ("vertical_jump", "backflip")
 KNOWN = {
     ("backflip", "keep", "torque"): "backflip: 17 (frame, joint) torques over their limits (lumbar spine in the push, "
                                     "crouches and at take-off; shoulders and toes at take-off)",
-    # 0.21 m/s^2 on this machine after 100 passes, but 1.2 m/s^2 when the start moves by 1e-9 m (the run then
-    # stalls at 17 passes): not a dependable pass
-    ("backflip", "keep", "flight"): "backflip: flight CoM acceleration off g by 0.21 m/s^2 here, 1.2 under a 1e-9 m "
-                                    "perturbation of the start",
+    # 0.21 m/s^2 on this machine after 100 passes, but 1.0-1.2 m/s^2 when the start moves by 1e-9 m (the run then
+    # stalls at 17-28 passes): not a dependable pass
+    ("backflip", "keep", "flight"): "backflip: flight CoM acceleration off g by 0.21 m/s^2 here, 1.0-1.2 under a "
+                                    "1e-9 m perturbation of the start",
 }
 
 

@@ -32,8 +32,9 @@ import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
-from modan_usd.solvers.motion.rotations import quat_to_matrix, skew
-from modan_usd.solvers.se3_table import frame_table, homogeneous
+from modan_usd.solvers.motion.rotations import skew
+from modan_usd.solvers.motion.sweep_kernels import point_link_jacobians, quaternion_matrices
+from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,7 +65,8 @@ class Sweep:
 class _SlotBuffers:
     """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at.
 
-    Link placements are kept as :func:`.frame_table` rows (R column-major, then t).
+    Link placements are kept as :func:`.frame_table` rows (R column-major, then t); ``J_joints`` holds
+    each frame's joint Jacobians ``data.J`` (world axes at the origin), from which the links' follow.
     """
 
     PER_Q = ("M", "Minv", "J_points", "p_points", "R_root", "p_root", "com")  # what a frame's q alone gives
@@ -72,7 +74,7 @@ class _SlotBuffers:
     def __init__(self, F: int, nq: int, nv: int, L: int, P: int) -> None:
         self.Q_rad = np.full((F, nq), np.nan)
         self.M, self.Minv = np.empty((F, nv, nv)), np.empty((F, nv, nv))
-        self.J_links, self.P_links = np.empty((F, L, 6, nv)), np.empty((F, L, 12))
+        self.J_joints, self.P_links = np.empty((F, 6, nv)), np.empty((F, L, 12))
         self.J_points, self.p_points = np.empty((F, P, 3, nv)), np.empty((F, P, 3))
         self.R_root, self.p_root, self.com = np.empty((F, 3, 3)), np.empty((F, 3)), np.empty((F, 3))
 
@@ -99,6 +101,21 @@ class DynamicsWorkspace:
         self.root_joint = int(kin.joint_ids[0])
         self._frame_rows = frame_table(self.model, self.data)
         self._link_frames = np.array(self.link_frames, dtype=int)
+        # a link frame placed on its joint's frame (identity placement, as every moving link's is) has the
+        # joint's placement, and its LOCAL_WORLD_ALIGNED Jacobian is the joint Jacobians' support columns
+        # shifted to its origin: computed here for all fresh frames at once (bit for bit getFrameJacobian's)
+        model = self.model
+        link_joints = [int(model.frames[f].parentJoint) for f in self.link_frames]
+        self._direct = all(np.array_equal(model.frames[f].placement.homogeneous, np.eye(4)) for f in self.link_frames)
+        self._joint_rows = joint_table(model, self.data)
+        self._link_joints = np.array(link_joints, dtype=int)
+        self._J_data = self.data.J  # live (6, nv) view, filled by computeMinverse's forward pass
+        support = np.zeros((len(link_joints), kin.nv), dtype=bool)
+        for k, j in enumerate(link_joints):
+            for s in model.supports[j]:
+                if s > 0:
+                    support[k, model.joints[s].idx_v:model.joints[s].idx_v + model.joints[s].nv] = True
+        self._point_support = np.ascontiguousarray(support[self.point_link])
         self._slots: dict[tuple[int, int], _SlotBuffers] = {}
 
     def _buffers(self, slot: int, F: int) -> _SlotBuffers:
@@ -152,11 +169,13 @@ class DynamicsWorkspace:
                     T_links[i, k] = data.oMf[fid].homogeneous
                 com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
             R_root, p_root = self._root_placements(Q)
-            J_points, p_points = self._points(J_links, T_links)
+            J_points, p_points = self._points(J_links[:, self.point_link], T_links)
             return Sweep(g, None, None, J_points, p_points, R_root, p_root, com)
         buf = self._buffers(slot, F)
-        M, Minv, J_links, P_links = buf.M, buf.Minv, buf.J_links, buf.P_links
-        table, link_frames = self._frame_rows, self._link_frames
+        M, Minv, J_joints, P_links = buf.M, buf.Minv, buf.J_joints, buf.P_links
+        direct, J_data = self._direct, self._J_data
+        table, link_frames = (self._joint_rows, self._link_joints) if direct else (self._frame_rows, self._link_frames)
+        J_links = None if direct else np.empty((F, L, 6, nv))
         kept = (Q == buf.Q_rad).all(axis=1)
         other = self._slots.get((1 - slot, F))
         copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
@@ -169,9 +188,11 @@ class DynamicsWorkspace:
             # computeMinverse's forward pass fills the joint Jacobians and placements (as
             # computeJointJacobians does, bit for bit), which the frame Jacobians read
             Minv[i] = pin.computeMinverse(model, data, q)
-            J_i = J_links[i]
-            for k, fid in enumerate(frames):
-                J_i[k] = pin.getFrameJacobian(model, data, fid, lwa)  # also writes data.oMf[fid]
+            if direct:
+                J_joints[i] = J_data
+            else:
+                for k, fid in enumerate(frames):
+                    J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)  # also writes data.oMf[fid]
             P_links[i] = table[link_frames]
         fresh = np.flatnonzero(~kept & ~copied)
         if fresh.size:
@@ -179,7 +200,10 @@ class DynamicsWorkspace:
             R, p = self._root_placements(Q[fresh])
             buf.R_root[fresh], buf.p_root[fresh] = R, p
             buf.com[fresh] = p + (R @ self._com_in_root(M, fresh)[..., None])[..., 0]
-            buf.J_points[fresh], buf.p_points[fresh] = self._points(J_links, homogeneous(P_links[fresh]), fresh)
+            T_fresh = homogeneous(P_links[fresh])
+            Jl = self._point_links(J_joints[fresh], T_fresh) if direct \
+                else J_links[fresh[:, None], self.point_link[None, :]]
+            buf.J_points[fresh], buf.p_points[fresh] = self._points(Jl, T_fresh)
         pulled = np.flatnonzero(copied)
         if pulled.size:
             for name in _SlotBuffers.PER_Q:
@@ -187,16 +211,16 @@ class DynamicsWorkspace:
         buf.Q_rad[~kept] = Q[~kept]
         return Sweep(g, M, Minv, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com)
 
-    def _points(self, J_links: np.ndarray, T_links: np.ndarray,
-                frames: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Contact-point Jacobians (n, P, 3, nv) and positions (n, P, 3) from their links' (n, L, ...).
+    def _point_links(self, J: np.ndarray, T_links: np.ndarray) -> np.ndarray:
+        """(n, P, 6, nv) each contact point's link Jacobian (``LOCAL_WORLD_ALIGNED``) from (n, 6, nv) ``data.J``."""
+        origins = np.ascontiguousarray(T_links[:, self.point_link][..., :3, 3])
+        return point_link_jacobians(J, origins, self._point_support)
 
-        ``frames`` picks the rows of ``J_links`` (F, L, 6, nv) that ``T_links`` (n, L, 4, 4) has.
-        """
+    def _points(self, Jl: np.ndarray, T_links: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Contact-point Jacobians (n, P, 3, nv) and positions (n, P, 3) from links' (n, P, 6, nv), (n, L, 4, 4)."""
         T_points = T_links[:, self.point_link]
         offsets = (T_points[..., :3, :3] @ self.point_local[None, :, :, None])[..., 0]
         p_points = offsets + T_points[..., :3, 3]
-        Jl = J_links[:, self.point_link] if frames is None else J_links[frames[:, None], self.point_link[None, :]]
         return Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:], p_points
 
     def _root_placements(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +228,7 @@ class DynamicsWorkspace:
         link = self.kin.character.links[0]
         T_rest = link.T_parent_joint
         if link.joint_type == "free":
-            R = T_rest[:3, :3] @ quat_to_matrix(Q[:, 3:7])
+            R = T_rest[:3, :3] @ quaternion_matrices(np.ascontiguousarray(Q[:, 3:7]))
             return R, T_rest[:3, 3] + Q[:, 0:3] @ T_rest[:3, :3].T
         F = Q.shape[0]
         R, p = np.empty((F, 3, 3)), np.empty((F, 3))

@@ -28,9 +28,35 @@ frames; each solve is O(F d).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solveh_banded
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpbsv
 
 from modan_usd.errors import InputError
+
+
+def solve_banded_spd(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.solveh_banded(ab, b)`` (upper form, float64, finite) without its checks: one LAPACK ``pbsv``.
+
+    Args:
+        ab: (u + 1, n) upper banded matrix (left unchanged).
+        b: (n,) or (n, k) right-hand side (left unchanged).
+
+    Returns:
+        The solution, shaped like ``b``.
+
+    Raises:
+        LinAlgError: The matrix is not positive definite.
+    """
+    if ab.shape[0] == 2 or b.size == 0:  # solveh_banded's other paths (a tridiagonal one, empty)
+        from scipy.linalg import solveh_banded
+
+        return solveh_banded(ab, b, check_finite=False)
+    _, x, info = dpbsv(ab, b, lower=0, overwrite_ab=0, overwrite_b=0)
+    if info > 0:
+        raise LinAlgError(f"{info}th leading minor not positive definite")
+    if info < 0:
+        raise ValueError(f"illegal value in {-info}th argument of internal pbsv")
+    return x
 
 
 class HeldIntegrator:
@@ -100,5 +126,5 @@ class HeldIntegrator:
         rhs[:-2] += wr[1:-1]
         rhs[1:-1] -= 2.0 * wr[1:-1]
         rhs[2:] += wr[1:-1]
-        dx[self.free] = solveh_banded(self._band(w), rhs[self.free], check_finite=False)
+        dx[self.free] = solve_banded_spd(self._band(w), rhs[self.free])
         return dx

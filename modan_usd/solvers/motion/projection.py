@@ -120,8 +120,8 @@ def contact_rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray
     flat = rows.reshape(F, 3 * P)
     todo = np.flatnonzero(flat.any(axis=1))
     order, used = packed_order(flat[todo])
-    J = take(J_points[todo].reshape(todo.size, 3 * P, nv), order) * used[..., None]
-    error = take(err[todo].reshape(todo.size, 3 * P), order) * used
+    J = take(J_points.reshape(F, 3 * P, nv), order, rows=todo, weights=used)
+    error = take(err.reshape(F, 3 * P), order, rows=todo, weights=used)
     return ConstraintRows(todo, J, error)
 
 

@@ -36,10 +36,50 @@ equations are block-pentadiagonal (6 x 6 blocks) and solved banded in O(F).
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solveh_banded
+from numba import njit
+
+from modan_usd.solvers.motion.integration import solve_banded_spd
 
 STENCIL = np.array([1.0, -2.0, 1.0])
-_BLOCK_ROWS, _BLOCK_COLS = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")  # entries of a 6 x 6 block
+
+
+@njit(cache=True, nogil=True)
+def _stencil_blocks(Hc: np.ndarray, gc: np.ndarray, stencil: np.ndarray, blocks: np.ndarray,
+                    rhs: np.ndarray) -> None:
+    """Add ``s_a s_b Hc`` to ``blocks[b - a]`` and ``-s_a gc`` to ``rhs``, in NumPy's order of the loops."""
+    n_c = Hc.shape[0]
+    for a in range(3):
+        for p in range(n_c):
+            for i in range(6):
+                rhs[a + p, i] -= stencil[a] * gc[p, i]
+        for b in range(a, 3):
+            s = stencil[a] * stencil[b]
+            for p in range(n_c):
+                for i in range(6):
+                    for j in range(6):
+                        blocks[b - a, a + p, i, j] += s * Hc[p, i, j]
+
+
+@njit(cache=True, nogil=True)
+def _band(blocks: np.ndarray, held: np.ndarray, index: np.ndarray, shift: float, ab: np.ndarray) -> None:
+    """Upper banded form ``ab`` (18, 6 n) of the block-pentadiagonal matrix on the free frames.
+
+    ``shift`` is added to the diagonal; every entry of an off-diagonal block and the upper half
+    of a diagonal one is written once.
+    """
+    upper = ab.shape[0] - 1
+    F = blocks.shape[1]
+    for o in range(3):
+        for p in range(F - o):
+            if held[p] or held[p + o]:
+                continue
+            r0, c0 = 6 * index[p], 6 * index[p + o]
+            for i in range(6):
+                for j in range(6):
+                    if o == 0 and j < i:
+                        continue
+                    v = blocks[o, p, i, j] + (shift if (o == 0 and i == j) else 0.0)
+                    ab[upper + r0 + i - c0 - j, c0 + j] += v
 
 
 def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.ndarray, weights: np.ndarray,
@@ -118,36 +158,21 @@ def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proxi
     Hc[-1] += H[-1]
     gc[0] += g[0]
     gc[-1] += g[-1]
-    n_c = F - 2
     blocks = np.zeros((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
     rhs = np.zeros((F, 6))
     if proximity is not None:
         blocks[0] += proximity.transpose(0, 2, 1) @ proximity
-    for a in range(3):
-        rhs[a:a + n_c] -= STENCIL[a] * gc
-        for b in range(a, 3):
-            blocks[b - a, a:a + n_c] += STENCIL[a] * STENCIL[b] * Hc
-    free = np.flatnonzero(~np.asarray(held, dtype=bool))
+    _stencil_blocks(Hc, gc, STENCIL, blocks, rhs)
+    held = np.asarray(held, dtype=bool)
+    free = np.flatnonzero(~held)
     u = np.zeros((F, 6))
     n = free.size
     if n == 0:
         return u
-    index = -np.ones(F, dtype=int)
+    index = -np.ones(F, dtype=np.int64)
     index[free] = np.arange(n)
-    upper = 6 * 2 + 5
-    ab = np.zeros((upper + 1, 6 * n))
+    ab = np.zeros((6 * 2 + 6, 6 * n))
     diag_max = max(float(np.einsum("fii->", blocks[0][free]) / (6 * n)), 1e-300)
-    ii, jj = _BLOCK_ROWS, _BLOCK_COLS
-    for o in range(3):
-        p = np.arange(F - o)
-        keep = ~held[p] & ~held[p + o]
-        p = p[keep]
-        rows = 6 * index[p][:, None, None] + ii
-        cols = 6 * index[p + o][:, None, None] + jj
-        vals = blocks[o][p]
-        if o == 0:
-            vals = vals + smallest * diag_max * np.eye(6)
-        upper_part = rows <= cols  # every entry of an off-diagonal block; the upper half of a diagonal one
-        ab[upper + rows[upper_part] - cols[upper_part], cols[upper_part]] += vals[upper_part]
-    u[free] = solveh_banded(ab, rhs[free].ravel(), check_finite=False).reshape(n, 6)
+    _band(blocks, held, index, smallest * diag_max, ab)
+    u[free] = solve_banded_spd(ab, rhs[free].ravel()).reshape(n, 6)
     return u

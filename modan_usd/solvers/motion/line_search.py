@@ -20,6 +20,7 @@ merit decreases.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -85,6 +86,16 @@ def segments(free: np.ndarray, in_contact: np.ndarray) -> Segments:
     return Segments(index, np.maximum(first - 1, 0), np.minimum(last + 2, F))
 
 
+@cache
+def _candidates(halvings: int) -> np.ndarray:
+    """The (2 n + 3, 2) candidate factors of :class:`Backtracking` (read-only, shared)."""
+    scales = 0.5 ** np.arange(halvings + 1)
+    out = np.concatenate([np.stack([scales, scales], 1), np.stack([scales, 0 * scales], 1)], axis=1).reshape(-1, 2)
+    out = np.vstack([out, [0.0, 0.0]])
+    out.setflags(write=False)
+    return out
+
+
 class Backtracking:
     """Each segment's step factors ``(a_root, a_joints)``, tried in order until its window's merit drops.
 
@@ -96,11 +107,7 @@ class Backtracking:
 
     def __init__(self, count: int, halvings: int) -> None:
         """Start every one of ``count`` segments at its first candidate; ``halvings`` is ``n``."""
-        scales = 0.5 ** np.arange(halvings + 1)
-        self.candidates = np.concatenate(
-            [np.stack([scales, scales], 1), np.stack([scales, 0 * scales], 1)], axis=1
-        ).reshape(-1, 2)
-        self.candidates = np.vstack([self.candidates, [0.0, 0.0]])
+        self.candidates = _candidates(halvings)
         self.at = np.zeros(count, dtype=int)
         self.decided = np.zeros(count, dtype=bool)
 

@@ -136,6 +136,7 @@ class Relaxation:
         self.slot = 0
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
         self.phi = merit(self.ev, self.ell, options.excess_weight)
+        self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial
 
     # ----------------------------------------------------------------- the unrelaxed correction
 
@@ -246,7 +247,7 @@ class Relaxation:
         for part in parts:
             biggest = float(np.abs(base[:, part]).max(initial=0.0))
             caps.append(opt.max_step / biggest if biggest > opt.max_step else np.inf)
-        now = seg.windows(frame_merits(ev, self.ell, opt.excess_weight))
+        now = seg.windows(self._merits[1] if self._merits[0] is ev else frame_merits(ev, self.ell, opt.excess_weight))
         while True:
             factors = search.factors
             step = base.copy()
@@ -259,7 +260,8 @@ class Relaxation:
             if np.all(np.isfinite(Q_try)):
                 ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot)
                 phi_try = merit(ev_try, self.ell, opt.excess_weight)
-                ok = seg.windows(frame_merits(ev_try, self.ell, opt.excess_weight)) < now
+                self._merits = (ev_try, frame_merits(ev_try, self.ell, opt.excess_weight))
+                ok = seg.windows(self._merits[1]) < now
             else:
                 phi_try, ok = np.inf, np.zeros(seg.count, dtype=bool)
             if phi_try < self.phi and (ok | search.dropped).all() and factors.any():

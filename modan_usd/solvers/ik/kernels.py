@@ -250,6 +250,30 @@ def _to_omega(y: np.ndarray, sph_first: np.ndarray, sph_Jr: np.ndarray) -> None:
             y[f + a] = sph_Jr[s, a, 0] * u0 + sph_Jr[s, a, 1] * u1 + sph_Jr[s, a, 2] * u2
 
 
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _masked_gram(A2: np.ndarray, keep: np.ndarray, G: np.ndarray) -> float:
+    """``G = (A2 K)(A2 K)^T`` with ``K = diag(keep)`` (0/1); returns ``max |G_ij|``.
+
+    The one reduction of the step worth vectorizing (m^2 nv / 2 products): compiled with reassociation
+    (SIMD sums) and fused multiply-adds allowed, nothing else (NaN and inf still propagate).
+    """
+    m, nv = A2.shape
+    B = np.empty((m, nv))
+    for i in range(m):
+        for col in range(nv):
+            B[i, col] = A2[i, col] * keep[col]
+    gmax = 0.0
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for col in range(nv):
+                acc += B[i, col] * B[j, col]
+            G[i, j] = acc
+            G[j, i] = acc
+            gmax = max(gmax, abs(acc))
+    return gmax
+
+
 @njit(cache=True, nogil=True)
 def solve_single(A: np.ndarray, e: np.ndarray, mu: float, warm: np.ndarray, threshold: float, max_damping: float,
                  keep: np.ndarray, cols: np.ndarray, y_fix: np.ndarray, sph_first: np.ndarray, sph_Jr: np.ndarray,
@@ -276,15 +300,7 @@ def solve_single(A: np.ndarray, e: np.ndarray, mu: float, warm: np.ndarray, thre
     for i in range(m):
         for k in range(cols.shape[0]):
             e2[i] -= A2[i, cols[k]] * y_fix[k]
-    gmax = 0.0
-    for i in range(m):
-        for j in range(i + 1):
-            acc = 0.0
-            for col in range(nv):
-                acc += A2[i, col] * keep[col] * A2[j, col]
-            G[i, j] = acc
-            G[j, i] = acc
-            gmax = max(gmax, abs(acc))
+    gmax = _masked_gram(A2, keep, G)
     if not cholesky(G, m, L):
         for i in range(m):
             G[i, i] += GRAM_REGULARIZATION * (1.0 + gmax)

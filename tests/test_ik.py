@@ -79,6 +79,29 @@ def test_feet_pinned_hand_dragged_30cm_54dof(kin54, direction):
     assert not report.unmet
 
 
+def test_report_residuals_are_the_placements_and_the_report_is_frozen(kin54):
+    """The report's residuals (gathered from the solver's buffers) are the distances measured on the returned pose."""
+    import dataclasses
+
+    q0 = kin54.neutral()
+    T0 = _placements(kin54, q0)
+    target = T0["LeftHand"][:3, 3] + np.array([0.9, 0.4, 0.2])  # out of reach: a compromise with residuals
+    q, report = solve_ik(kin54, q0, [Pin(FEET[0]), Drag("LeftHand", target), Pin(FEET[1])])
+    T = _placements(kin54, q)
+    by_label = {r.label: r for r in report.residuals}
+    assert [r.index for r in report.residuals] == [0, 1, 2]
+    assert by_label["drag LeftHand"].position_error_m == pytest.approx(np.linalg.norm(T["LeftHand"][:3, 3] - target))
+    for foot in FEET:
+        assert by_label[f"pin {foot}"].position_error_m == pytest.approx(
+            np.linalg.norm(T[foot][:3, 3] - T0[foot][:3, 3]), abs=1e-12)
+    assert "drag LeftHand" in [r.label for r in report.unmet]  # one level: the pins give way a little too
+    for r in report.unmet:
+        assert r.excess_m == pytest.approx(max(0.0, r.position_error_m - 1e-5))  # default tolerance 1e-5 m
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        report.status = IkStatus.CONVERGED  # type: ignore[misc]
+    assert report == dataclasses.replace(report)
+
+
 def test_drag_at_a_lower_level_never_moves_the_pins(kin54):
     q0 = kin54.neutral()
     T0 = _placements(kin54, q0)

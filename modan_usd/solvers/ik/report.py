@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import Enum
 from functools import cached_property
 
@@ -109,6 +109,16 @@ class IkReport:
     tolerances: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
     limit_state: tuple | None = field(default=None, repr=False)
 
+    @classmethod
+    def from_values(cls, *values: object) -> IkReport:
+        """A report from its field values in order, without the frozen dataclass's per-field ``__setattr__``.
+
+        The solver makes one report per call (per mouse move in a drag); this costs a fifth of ``IkReport(...)``.
+        """
+        report = object.__new__(cls)
+        report.__dict__.update(zip(_FIELD_NAMES, values, strict=True))
+        return report
+
     @cached_property
     def residuals(self) -> tuple[ConditionResidual, ...]:
         """One entry per condition, in the order given."""
@@ -149,3 +159,6 @@ class IkReport:
         unmet = ", ".join(f"{r.label} (+{r.excess_m:.1e} m, +{r.excess_rad:.1e} rad)" for r in self.unmet) or "none"
         return (f"{self.status.value} after {self.iterations} iterations; worst residual {pos:.2e} m, "
                 f"{rot:.2e} rad; unmet: {unmet}")
+
+
+_FIELD_NAMES = tuple(f.name for f in fields(IkReport))

@@ -392,8 +392,8 @@ class IkSolver:
             errors = np.array([(t.err_pos_m, t.err_rot_rad) for t in problem.tasks]).reshape(-1, 2)
         limits = self.limits
         limit_state = None if c is None else (c, limits.low, limits.high, limits.names)
-        return IkReport(status, iterations, tuple(records), problem.start_projected, tuple(costs), self._report_static,
-                        errors, (self._tol_p, self._tol_r), limit_state)
+        return IkReport.from_values(status, iterations, tuple(records), problem.start_projected, tuple(costs),
+                                    self._report_static, errors, (self._tol_p, self._tol_r), limit_state)
 
 
 def solve_ik(kin: KinematicModel, q0: np.ndarray, conditions: Sequence[Condition],

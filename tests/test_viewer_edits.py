@@ -210,6 +210,31 @@ def test_the_app_passes_its_stage_pins_to_the_drag(pinned_walk):
     np.testing.assert_allclose(app.stage_pins["LeftHand"].p_world_target_m, [0.4, 1.1, 0.3], atol=1e-6)
 
 
+def test_a_viewer_pin_kept_in_the_layer_is_a_stage_pin_next_time(pinned_walk, tmp_path):
+    from modan_usd.usd.annotations_io import read_pins
+    from modan_usd.usd.character_reader import find_skel_root
+    from modan_usd_viewer.app import App
+
+    before = sha(pinned_walk)
+    layer = tmp_path / "kept.usda"
+    app = App(Document(pinned_walk, layer))
+    assert not app.keep_pin("RightFoot") and "not pinned" in app.state.status
+    assert not app.keep_pin("LeftHand") and "already has a stage pin" in app.state.status
+    app.state.toggle_pin("RightFoot")
+    assert app.set_pin_priority("RightFoot", 1, 2.5)
+    assert app.keep_pin("RightFoot") and app.doc.dirty
+    assert app.stage_pins["RightFoot"].name == "RightFootPin" and not app.keep_pin("RightFoot")
+    app.save()
+    stage = open_stage(layer)
+    kept = {p.name: p for p in read_pins(stage, find_skel_root(stage))}["RightFootPin"]
+    assert (kept.link, kept.kind, kept.mode, kept.level, kept.importance) == ("RightFoot", "pin", "pose", 1, 2.5)
+    assert kept.p_world_target_m is None and kept.active_at(-1e6) and kept.active_at(1e6)
+    again = App(Document(layer))  # the next session: pinned from the stage, with its priority
+    assert "RightFoot" in again.state.pins and again.stage_pin_names["RightFoot"] == "RightFootPin"
+    assert again.state.pin_priorities["RightFoot"].level == 1
+    assert sha(pinned_walk) == before
+
+
 # ----------------------------------------------------------------- autosave offered on the next start
 
 

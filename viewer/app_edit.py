@@ -168,6 +168,23 @@ class EditActions:
         self.state.status = f"pin {link}: level {lvl}, importance {imp:g}{where}"
         return True
 
+    def keep_pin(self, link: str) -> bool:
+        """Write a viewer pin into the layer as a stage pin (``ModanPin``), so that later tools and sessions see it."""
+        try:
+            if link not in self.state.pins:
+                raise ModanError(f"'{link}' is not pinned; pinned: {', '.join(sorted(self.state.pins)) or 'none'}")
+            if link in self.stage_pins:
+                raise ModanError(f"'{link}' already has a stage pin ({self.stage_pins[link].name})")
+            prio = self.state.pin_priorities.get(link, PinPriority())
+            pin = self.doc.add_stage_pin(link, prio.level, prio.importance)
+        except ModanError as exc:
+            self.state.status = f"refused: {exc}"
+            return False
+        self.stage_pins[link] = pin
+        self.stage_pin_names[link] = pin.name
+        self.state.status = f"pin {link} kept in the layer as {pin.name}"
+        return True
+
     def set_attribute(self, link: str, attr: str, value: Any) -> bool:
         """Write a link attribute into the edit layer (a refused value is said in the status line)."""
         try:

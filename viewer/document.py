@@ -155,6 +155,20 @@ class Document:
         self.dirty = True
         return out
 
+    def add_stage_pin(self, link: str, level: object, importance: object) -> Any:
+        """Write a posing pin on ``link`` (every time, no target) into the edit layer; returns the stored pin.
+
+        Raises:
+            ModanError: No character, a bad value or an unknown link (nothing written).
+        """
+        from modan_usd.usd.pin_edit import add_posing_pin
+
+        if self.kin is None:
+            raise ModanError("the stage has no character to pin")
+        pin = add_posing_pin(self.edit_stage, self.kin.character, link, level, importance)
+        self.dirty = True
+        return pin
+
     # ------------------------------------------------------------------ link attributes
 
     def attribute_sources(self, link: str) -> dict[str, dict[str, Any]]:

@@ -110,6 +110,12 @@ def pins_panel(app: App) -> None:
         if imgui.small_button(f"x##{name}"):
             state.toggle_pin(name)
         imgui.table_next_column()
+        if name not in app.stage_pins:
+            if imgui.small_button(f"keep##{name}"):
+                app.keep_pin(name)
+            if imgui.is_item_hovered():
+                imgui.set_tooltip("write this pin into the layer (a ModanPin): modan pose and the next session see it")
+            imgui.same_line()
         imgui.text(name + _stage_pin_note(app.stage_pins.get(name), state.time))
         imgui.table_next_column()
         imgui.set_next_item_width(-1)

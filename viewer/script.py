@@ -66,6 +66,7 @@ ACTIONS: dict[str, Any] = {
     "optimize_after": lambda app, e: setattr(app, "optimize_after_recording", bool(e.get("on", True))),
     "optimize_span": lambda app, e: app.run_span_optimize(int(e.get("span", -1))),
     "pin": lambda app, e: app.state.toggle_pin(str(e["link"])),
+    "keep_pin": lambda app, e: app.keep_pin(str(e["link"])),
     "pin_priority": lambda app, e: app.set_pin_priority(str(e["link"]), e.get("level", 0), e.get("importance", 1.0)),
     "move_key": lambda app, e: app.move_key(float(e["from"]), float(e["to"])),
     "grab_key": lambda app, e: app.grab_key(),

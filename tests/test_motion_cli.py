@@ -74,3 +74,39 @@ def test_bad_input(tmp_path, keyed, command, extra, fragment):
     layer = tmp_path / "out.usda"
     assert_one_line_error(modan(command, target, *extra, "--layer", layer), fragment)
     assert not layer.exists()
+
+
+def test_interpolate_holds_the_stage_pins_over_their_range(tmp_path, keyed):
+    """A ModanPin (kind pin) with a target over time codes 3..9 holds on those frames; --no-stored-pins ignores it."""
+    from modan_usd.character.annotations import StoredPin
+    from modan_usd.character.pinocchio_model import link_placements
+    from modan_usd.usd.annotations_io import write_pins
+    from modan_usd.usd.character_reader import find_skel_root
+
+    path, keys = keyed
+    kin = build_model(build_humanoid(54))
+    hand = kin.character.index("LeftHand")
+    free = tmp_path / "free.usda"
+    assert modan("interpolate", path, "--layer", free).returncode == 0
+    _, Q_free, _ = read_samples(open_stage(free), kin)
+    target = link_placements(kin, Q_free[3])[hand, :3, 3] + np.array([0.0, 0.03, 0.0])
+    stage = open_stage(path)
+    write_pins(stage, find_skel_root(stage), kin.character,
+               [StoredPin("HandPin", "LeftHand", mode="position", p_world_target_m=target, importance=10.0,
+                          start_time=3.0, end_time=9.0)])
+    pinned = save_stage_as(stage, tmp_path / "pinned_keys.usda")
+    before = digest(pinned)
+    out = tmp_path / "interp.usda"
+    result = modan("interpolate", pinned, "--layer", out, "--json")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["stored_pins"] == ["HandPin"]
+    codes, Q, _ = read_samples(open_stage(out), kin)
+    p = np.array([link_placements(kin, q)[hand, :3, 3] for q in Q])
+    inside = (codes >= 3) & (codes <= 9)
+    assert np.linalg.norm(p[inside] - target, axis=1).max() < 2e-3
+    assert np.linalg.norm(p[codes == 12] - target, axis=1).min() > 0.01  # after the range: free again
+    ignored = tmp_path / "ignored.usda"
+    result = modan("interpolate", pinned, "--layer", ignored, "--no-stored-pins", "--json")
+    assert json.loads(result.stdout)["stored_pins"] == []
+    np.testing.assert_allclose(read_samples(open_stage(ignored), kin)[1], Q_free, atol=1e-6)
+    assert digest(pinned) == before

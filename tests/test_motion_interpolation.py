@@ -113,3 +113,30 @@ def test_dynamic_interpolation_pins_chosen_links(kin, keys):
     idx = [kin.character.index(name) for name in links]
     err = np.linalg.norm(got[:, idx][..., :3, 3] - T[:, idx][..., :3, 3], axis=-1)
     assert err.max() < 1e-3
+
+
+def test_posing_pins_hold_over_their_time_range(kin, keys):
+    """A pin over [0.1, 0.3] s (between the first two keys): without a target the hand stays where it was at the
+    range's first frame; with one it is there; outside the range the hand follows the interpolation again."""
+    from modan_usd.solvers.ik import Pin
+
+    short = Keyframes(keys.times_s[:2], keys.Q[:2])
+    hand = kin.character.index("LeftHand")
+    free, _ = interpolate_dynamic(kin, short, 30.0)
+    inside = (free.times_s >= 0.1 - 1e-9) & (free.times_s <= 0.3 + 1e-9)
+    p_free = link_poses(kin, free.Q)[:, hand, :3, 3]
+    assert np.ptp(p_free[inside], axis=0).max() > 0.01  # the interpolation moves the hand meanwhile
+
+    held, reports = interpolate_dynamic(kin, short, 30.0, pins=[(Pin("LeftHand", "position"), 0.1, 0.3)])
+    p = link_poses(kin, held.Q)[:, hand, :3, 3]
+    first = np.flatnonzero(inside)[0]
+    np.testing.assert_allclose(p[inside], np.repeat(p[first][None], inside.sum(), axis=0), atol=2e-4)
+    np.testing.assert_allclose(p[~inside], p_free[~inside], atol=1e-6)  # frames outside the range: unchanged
+
+    target = p_free[first] + np.array([0.0, 0.03, 0.02])
+    aimed, _ = interpolate_dynamic(kin, short, 30.0, pins=[(Pin("LeftHand", "position", p_world_target_m=target,
+                                                                 level=0, importance=10.0), 0.1, 0.3)])
+    p = link_poses(kin, aimed.Q)[:, hand, :3, 3]
+    assert np.linalg.norm(p[inside] - target, axis=1).max() < 2e-3
+    with pytest.raises(InputError, match="LeftHnd"):
+        interpolate_dynamic(kin, short, 30.0, pins=[(Pin("LeftHnd"), 0.0, 1.0)])

@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="interpolate link poses and solve IK (links, the paper) or joint values directly")
     p.add_argument("--layer", required=True, metavar="PATH", help="layer that receives the frames")
     p.add_argument("--prim", default=None)
+    p.add_argument("--no-stored-pins", action="store_true",
+                   help="ignore the stage's posing pins (ModanPin of kind pin); links space only")
     add_json(p)
     p.set_defaults(func=run_interpolate)
 
@@ -56,18 +58,30 @@ def _load(stage_path: str, prim: str | None):
 
 
 def _contacts(stage, kin, motion, prim):
+    """The stage's contacts on the motion's frames (``motion``: a Motion or its (F,) frame times, s), or None."""
     from modan_usd.solvers.motion import foot_contact_points, schedule_from_intervals
     from modan_usd.usd.motion_stage import contact_intervals_s
 
     intervals = contact_intervals_s(stage, prim)
     if not intervals:
         return None  # detected by the solver
-    return schedule_from_intervals(foot_contact_points(kin), motion.times_s, intervals)
+    times_s = motion.times_s if hasattr(motion, "times_s") else np.asarray(motion, dtype=float)
+    return schedule_from_intervals(foot_contact_points(kin), times_s, intervals)
+
+
+def _stage_pins(stage, prim):
+    """The stage's posing pins (``ModanPin`` of kind ``pin``)."""
+    from modan_usd.usd.annotations_io import read_pins
+    from modan_usd.usd.character_reader import find_skel_root
+
+    return [p for p in read_pins(stage, find_skel_root(stage, prim)) if p.kind == "pin"]
 
 
 def run_interpolate(args: argparse.Namespace) -> int:
-    """Keys -> every frame."""
+    """Keys -> every frame, the stage's posing pins and contacts held (links space)."""
+    from modan_usd.solvers.ik import Pin
     from modan_usd.solvers.motion import Keyframes, interpolate_configurations, interpolate_dynamic
+    from modan_usd.solvers.motion.keyframes import frame_grid
     from modan_usd.usd.motion_stage import read_keys, time_codes_per_second
     from modan_usd.usd.pose_io import write_poses
     from modan_usd.usd.stage_io import open_edit_stage, save_edit_layer
@@ -77,15 +91,24 @@ def run_interpolate(args: argparse.Namespace) -> int:
     fps = args.fps or tcps
     key_codes, Qk = read_keys(stage, kin, args.prim)
     keys = Keyframes(key_codes / tcps, Qk)
+    stored: list[Any] = []
+    contacts = None
     if args.space == "links":
-        motion, _ = interpolate_dynamic(kin, keys, fps, args.method, contacts=None)
+        stored = [] if args.no_stored_pins else _stage_pins(stage, args.prim)
+        times, _ = frame_grid(keys, fps)
+        contacts = _contacts(stage, kin, times, args.prim)
+        pins = [(Pin(p.link, p.hold, point_m=p.point_m, p_world_target_m=p.p_world_target_m,
+                     R_world_target=p.R_world_target, importance=p.importance, level=p.level),
+                 p.start_time / tcps, p.end_time / tcps) for p in stored]
+        motion, _ = interpolate_dynamic(kin, keys, fps, args.method, contacts=contacts, pins=pins)
     else:
         motion = interpolate_configurations(kin, keys, fps, args.method)
     edit = open_edit_stage(args.stage, args.layer)
     write_poses(edit, kin, motion.times_s * tcps, motion.Q, prim_path=args.prim)
     path = save_edit_layer(edit, args.layer, args.stage)
     payload = {"frames": motion.n_frames, "keys": int(motion.key_mask.sum()), "fps": fps, "method": args.method,
-               "space": args.space, "layer": str(path)}
+               "space": args.space, "layer": str(path), "stored_pins": [p.name for p in stored],
+               "stage_contacts": contacts is not None}
     emit(args, payload, f"interpolated {motion.n_frames} frames between {payload['keys']} keys "
                         f"({args.method}, {args.space}) into {path}")
     return 0

@@ -11,15 +11,22 @@ consistent (a lerped hand need not stay at arm's length), so the solver
 usually reports a compromise, met in proportion to the conditions'
 importance. Frames are solved in order, each starting from that first
 configuration; key frames are the keys, unchanged.
+
+Posing pins over time ranges (the stage's ``ModanPin`` of kind ``pin``) are
+held on every frame of their range, at their level and importance, instead
+of the interpolated position of their link: at their target, or, without
+one, where the motion has the pinned point at the first frame of the range
+(the placement at the start of the range, as on the stage).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
-from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.character.pinocchio_model import KinematicModel, link_placements
 from modan_usd.solvers.ik import IkOptions, IkReport, Pin, solve_ik
 from modan_usd.solvers.motion.contacts import ContactSchedule, contact_positions, surface_heights
 from modan_usd.solvers.motion.geometric import interpolate_link_frames
@@ -36,6 +43,7 @@ def end_links(kin: KinematicModel) -> tuple[str, ...]:
 
 def interpolate_dynamic(kin: KinematicModel, keys: Keyframes, fps: float, method: str = "linear", *,
                         links: Sequence[str] | None = None, contacts: ContactSchedule | None = None,
+                        pins: Sequence[tuple[Pin, float, float]] = (),
                         options: IkOptions | None = None) -> tuple[Motion, tuple[IkReport, ...]]:
     """Keys to a motion through link-pose interpolation and the posing solver.
 
@@ -47,6 +55,8 @@ def interpolate_dynamic(kin: KinematicModel, keys: Keyframes, fps: float, method
         links: Links pinned at their interpolated positions (the root: pose); default :func:`end_links`.
         contacts: A schedule on the result's frames whose planted points are pinned at their targets
             (the positions at the keys, interpolated between them).
+        pins: Posing pins held over time ranges, ``(condition, start_s, end_s)`` (inclusive); a condition
+            without a target holds its point where the motion has it at the range's first frame.
         options: Posing-solver options.
 
     Returns:
@@ -62,16 +72,43 @@ def interpolate_dynamic(kin: KinematicModel, keys: Keyframes, fps: float, method
     if contacts is not None:
         targets = planted_targets(contacts, contact_positions(kin, Q, contacts.points), mask,
                                   kin.character.up_vector, surface_heights(kin, contacts.points))
+    for condition, _, _ in pins:
+        kin.character.index(condition.link)  # unknown links: one clear error
+    held: dict[int, Pin] = {}  # pins without a target, fixed at the first frame of their range
     reports = []
-    for f in np.flatnonzero(~mask):
-        conditions = [Pin(name, hold="both" if i == 0 else "position", p_world_target_m=T[f, i, :3, 3],
-                          R_world_target=T[f, i, :3, :3] if i == 0 else None)
-                      for name, i in zip(names, index, strict=True)]
-        if targets is not None:
-            for p, point in enumerate(contacts.points):
-                if not np.isnan(targets[f, p, 0]):
-                    conditions.append(Pin(point.link, hold="position", point_m=point.point_m,
-                                          p_world_target_m=targets[f, p]))
-        Q[f], report = solve_ik(kin, Q[f], conditions, options)
-        reports.append(report)
+    for f in range(times.size):
+        active = [k for k, (_, t0, t1) in enumerate(pins) if t0 - 1e-9 <= times[f] <= t1 + 1e-9]
+        if not mask[f]:
+            # a pin with every target it holds, as given; one without, from the frame after its range began
+            stage_pins = [held.get(k, pins[k][0]) for k in active if k in held or not _needs_start(pins[k][0])]
+            pinned = {c.link for c in stage_pins}
+            conditions = [Pin(name, hold="both" if i == 0 else "position", p_world_target_m=T[f, i, :3, 3],
+                              R_world_target=T[f, i, :3, :3] if i == 0 else None)
+                          for name, i in zip(names, index, strict=True) if name not in pinned]
+            if targets is not None:
+                for p, point in enumerate(contacts.points):
+                    if not np.isnan(targets[f, p, 0]):
+                        conditions.append(Pin(point.link, hold="position", point_m=point.point_m,
+                                              p_world_target_m=targets[f, p]))
+            Q[f], report = solve_ik(kin, Q[f], [*conditions, *stage_pins], options)
+            reports.append(report)
+        for k in active:
+            if k not in held and _needs_start(pins[k][0]):
+                held[k] = _held_here(kin, Q[f], pins[k][0])
     return Motion(times, Q, mask, fps), tuple(reports)
+
+
+def _needs_start(condition: Pin) -> bool:
+    """Whether a pin lacks a target it holds (position or orientation): it holds the start of its range."""
+    position = condition.hold in ("position", "both") and condition.p_world_target_m is None
+    return position or (condition.hold in ("orientation", "both") and condition.R_world_target is None)
+
+
+def _held_here(kin: KinematicModel, q: np.ndarray, condition: Pin) -> Pin:
+    """The pin with the placement of its point in ``q`` as the targets it lacks."""
+    T = link_placements(kin, q)[kin.character.index(condition.link)]
+    p = condition.p_world_target_m
+    if p is None:
+        p = T[:3, :3] @ np.asarray(condition.point_m, dtype=float) + T[:3, 3]
+    R = condition.R_world_target if condition.R_world_target is not None else T[:3, :3]
+    return replace(condition, p_world_target_m=p, R_world_target=R)

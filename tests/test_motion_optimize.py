@@ -212,3 +212,24 @@ def test_bad_motion_or_schedule_is_refused():
     two = Motion(motion.times_s[:2], motion.Q[:2], [True, True], motion.fps)
     with pytest.raises(InputError, match="at least 3 frames"):
         optimize_motion(kin, two)
+
+
+def test_the_papers_pipeline_on_the_jump_keys_ends_within_every_limit():
+    """What `modan demo` and `modan interpolate` + `modan optimize` do: link-space (dynamic) interpolation of the
+    jump's keys, contacts detected by the optimizer. Pinning the head's lerped position bent the neck to its range
+    limits in between keys and left 12 neck/head torques over their limits; with hands and toes pinned only it
+    converges within every limit."""
+    from modan_usd.solvers.motion import interpolate_dynamic
+
+    kin = motions.humanoid()
+    keys = motions.vertical_jump(kin).keyframes()
+    motion, _ = interpolate_dynamic(kin, keys, 30.0)
+    before = compute_metrics(kin, motion, reference=keys)
+    result = optimize_motion(kin, motion)
+    after = compute_metrics(kin, result.motion, result.contacts, reference=keys)
+    assert result.status is OptimizeStatus.CONVERGED, result.message
+    assert after.torque_violations == 0 and after.range_violations == 0 and after.friction_violations == 0
+    assert after.root_force_rms_N <= 0.1 * before.root_force_rms_N
+    assert after.root_torque_rms_Nm <= 0.1 * before.root_torque_rms_Nm
+    assert after.key_deviation_mm <= 1.0 and after.skate_mm_per_frame <= 2.0 and after.penetration_mm <= 2.0
+    assert after.flight_com_accel_error_mps2 <= 0.3

@@ -33,11 +33,23 @@ from modan_usd.solvers.motion.geometric import interpolate_link_frames
 from modan_usd.solvers.motion.keyframes import Keyframes, Motion
 from modan_usd.solvers.motion.projection import planted_targets
 
+# Leaf roles whose interpolated position is not pinned (see end_links).
+UNPINNED_ROLES = ("head",)
+
 
 def end_links(kin: KinematicModel) -> tuple[str, ...]:
-    """The root and every link without children (head, hands, toes of a humanoid)."""
+    """The root and every link without children but the head: the hands and toes of a humanoid.
+
+    The head's place follows from the slerped orientations of the trunk and
+    neck already in the first configuration; its lerped position cuts inside
+    the arc the trunk sweeps between keys, and chasing it bends the neck to
+    its range limits on every in-between frame (the demo jump: neck and head
+    torques over their limits that the optimization cannot remove, 12 left;
+    without the head pin it converges with none, docs/motion.md).
+    """
     character = kin.character
-    leaves = [link.name for i, link in enumerate(character.links) if not character.children(i)]
+    leaves = [link.name for i, link in enumerate(character.links)
+              if not character.children(i) and link.role not in UNPINNED_ROLES]
     return (character.links[0].name, *leaves)
 
 

@@ -115,3 +115,21 @@ def test_bad_targets_and_modes_are_refused(walk, tmp_path):
         app.gizmo.set_mode("scale")
     app.gizmo.cycle()
     assert app.gizmo.mode == "translate"
+
+
+def test_gizmo_snap_steps_follow_the_mode_and_bad_steps_are_refused(walk, tmp_path):
+    app = _app(walk, tmp_path)
+    gz = app.gizmo
+    assert gz.snap_step() is None  # off by default
+    assert gz.set_snap(True, 0.05, 10.0)
+    assert gz.snap_step() is None  # no gizmo shown
+    gz.set_mode("translate")
+    assert gz.snap_step() == [0.05, 0.05, 0.05]
+    gz.set_mode("rotate")
+    assert gz.snap_step() == [10.0, 10.0, 10.0]
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        assert not gz.set_snap(True, bad) and app.state.status.startswith("refused")
+        assert not gz.set_snap(True, None, bad)
+    assert (gz.snap_m, gz.snap_deg) == (0.05, 10.0)
+    assert gz.set_snap(False) and gz.snap_step() is None
+

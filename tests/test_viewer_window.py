@@ -373,15 +373,18 @@ def test_a_read_only_layer_asks_for_another_path_on_save(walk, tmp_path):
     assert np.abs(Q[0] - doc.base_Q[0]).max() > 1e-3
 
 
-def test_the_translate_gizmo_drags_the_selected_link_along_its_axis(walk, tmp_path):
-    """ImGuizmo in the viewport: grab the x handle on the selected hand and pull; the IK follows the axis."""
+@pytest.mark.parametrize("snap_m", [None, 0.02])
+def test_the_translate_gizmo_drags_the_selected_link_along_its_axis(walk, tmp_path, snap_m):
+    """ImGuizmo in the viewport: grab the x handle on the selected hand and pull; the IK follows the axis (with
+    snapping: in whole steps)."""
     from modan_usd.usd.motion_io import read_motion
     from modan_usd.usd.stage_io import open_stage
     from modan_usd_viewer.state import Document
 
     before = sha(walk)
     layer = tmp_path / "gizmo.usda"
-    script = [{"at": 2, "action": "select", "link": "RightHand"}, {"at": 3, "mouse_to": [600, 500]},
+    snap = [] if snap_m is None else [{"at": 2, "action": "gizmo_snap", "on": True, "step_m": snap_m}]
+    script = [*snap, {"at": 2, "action": "select", "link": "RightHand"}, {"at": 3, "mouse_to": [600, 500]},
               {"at": 3, "key": "t"}, {"at": 6, "mouse_to_gizmo": "x"}, {"at": 8, "press": 0},
               *({"at": 9 + k, "mouse_along_gizmo": ["x", 8]} for k in range(6)), {"at": 16, "release": 0},
               {"at": 18, "action": "save"}]
@@ -393,8 +396,11 @@ def test_the_translate_gizmo_drags_the_selected_link_along_its_axis(walk, tmp_pa
     _, Q = read_motion(open_stage(layer), doc.kin, doc.frames)
     hand = list(doc.link_names).index("RightHand")
     moved = doc.link_positions(Q[0])[hand] - doc.link_positions(doc.base_Q[0])[hand]
-    assert moved[0] > 0.02, moved  # along the world x axis
+    assert moved[0] > 0.015, moved  # along the world x axis
     assert np.abs(moved[1:]).max() < 0.2 * moved[0], moved
+    if snap_m is not None:  # whole steps, to the IK's tolerance
+        steps = moved[0] / snap_m
+        assert abs(steps - round(steps)) * snap_m < 1e-4, moved
     assert sha(walk) == before
 
 

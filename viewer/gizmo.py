@@ -71,12 +71,37 @@ class GizmoController:
     Attributes:
         mode: ``"off"``, ``"translate"`` or ``"rotate"``.
         matrix: (4, 4) the gizmo's placement while it is held (the drag's target), else None.
+        snap: Whether the gizmo moves in steps (ImGuizmo's snap): ``snap_m`` along each axis when
+            translating, ``snap_deg`` about the axis when rotating.
     """
 
     def __init__(self, app: App) -> None:
         self.app = app
         self.mode = "off"
         self.matrix: np.ndarray | None = None
+        self.snap = False
+        self.snap_m = 0.01
+        self.snap_deg = 15.0
+
+    def snap_step(self) -> list[float] | None:
+        """ImGuizmo's snap values for the current mode (m per axis, or degrees), or None when not snapping."""
+        if not self.snap or self.mode == "off":
+            return None
+        step = self.snap_m if self.mode == "translate" else self.snap_deg
+        return [float(step)] * 3
+
+    def set_snap(self, on: bool, step_m: float | None = None, step_deg: float | None = None) -> bool:
+        """Switch snapping and set its steps (each a finite number > 0, else refused in the status line)."""
+        for value, what in ((step_m, "translate step (m)"), (step_deg, "rotate step (deg)")):
+            if value is not None and not (np.isfinite(value) and value > 0.0):
+                self.app.state.status = f"refused: snap {what} must be a number > 0, not {value!r}"
+                return False
+        self.snap = bool(on)
+        self.snap_m = self.snap_m if step_m is None else float(step_m)
+        self.snap_deg = self.snap_deg if step_deg is None else float(step_deg)
+        self.app.state.status = (f"gizmo snap {self.snap_m:g} m / {self.snap_deg:g} deg" if self.snap
+                                 else "gizmo snap off")
+        return True
 
     def set_mode(self, mode: str) -> None:
         """Choose the gizmo's mode.

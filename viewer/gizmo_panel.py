@@ -3,7 +3,7 @@
 :func:`overlay` draws ImGuizmo's translate or rotate gizmo at the selected
 link's placement and feeds its moves to
 :class:`~modan_usd_viewer.gizmo.GizmoController` (the same drag IK as the
-mouse); :func:`controls` is the side panel: the mode, and the link's
+mouse); :func:`controls` is the side panel: the mode, snapping (steps in m and degrees), and the link's
 position (m) and orientation (x-y-z degrees) as fields, whose *Go* drags
 the link exactly there. The gizmo is hidden while recording during playback
 (the mouse records) and during a mouse drag.
@@ -57,12 +57,15 @@ def overlay(app: App, camera: Any, origin: imgui.ImVec2, w: int, h: int) -> bool
     held = app.drag is not None and gz.matrix is not None
     obj = G.Matrix16(column_major(gz.matrix if held else gz.link_placement(app.state.selection)))
     translate = gz.mode == "translate"
+    step = gz.snap_step()
     changed = G.manipulate(
         G.Matrix16(column_major(view_matrix(cam))),
         G.Matrix16(column_major(projection_matrix(cam))),
         G.OPERATION.translate if translate else G.OPERATION.rotate,
         G.MODE.world if translate else G.MODE.local,
         obj,
+        None,
+        None if step is None else G.Matrix3(step),
     )
     using = G.is_using()
     if using and app.drag is None:
@@ -82,6 +85,17 @@ def controls(app: App) -> None:
             gz.mode = mode
         imgui.same_line()
     imgui.text_disabled("(T)")
+    changed, on = imgui.checkbox("snap", gz.snap)
+    if imgui.is_item_hovered():
+        imgui.set_tooltip("the gizmo moves in steps: metres along an axis, degrees about one")
+    imgui.same_line()
+    imgui.set_next_item_width(70)
+    changed_m, step_m = imgui.input_float("m##snap", float(gz.snap_m), 0.0, 0.0, "%.3g")
+    imgui.same_line()
+    imgui.set_next_item_width(60)
+    changed_d, step_deg = imgui.input_float("deg##snap", float(gz.snap_deg), 0.0, 0.0, "%.3g")
+    if changed or changed_m or changed_d:
+        gz.set_snap(on, step_m, step_deg)
     link = app.state.selection
     if link is None or app.doc.kin is None:
         imgui.text_disabled("select a link for the gizmo and exact targets")

@@ -59,6 +59,7 @@ ACTIONS: dict[str, Any] = {
     "revert_attribute": lambda app, e: app.revert_attribute(str(e["link"]), str(e["attr"])),
     "mute": _mute,
     "gizmo": lambda app, e: app.gizmo.set_mode(str(e.get("mode", "translate"))),
+    "gizmo_snap": lambda app, e: app.gizmo.set_snap(bool(e.get("on", True)), e.get("step_m"), e.get("step_deg")),
     "move_link": lambda app, e: app.gizmo.move_link_to(str(e["link"]), e["to"], e.get("rotation_deg")),
     "save_as": lambda app, e: app.save_as(str(e["path"])),
     "restore_autosave": lambda app, e: app.restore_autosave(),

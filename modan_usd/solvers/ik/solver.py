@@ -41,6 +41,7 @@ from modan_usd.solvers.ik.options import IkOptions
 from modan_usd.solvers.ik.prioritized import Clamps, PrioritizedStep
 from modan_usd.solvers.ik.problem import Problem, return_data
 from modan_usd.solvers.ik.report import IkReport, IkStatus, IterationRecord
+from modan_usd.solvers.ik.report_assembly import ReportAssembly
 from modan_usd.solvers.ik.tasks import ComTask, FrameTask
 
 # Iterations of each final polish of a higher level (see IkSolver.run), as a share of max_iterations.
@@ -86,20 +87,10 @@ class IkSolver:
         tol2 = (0.1 * opts.position_tolerance_m) ** 2
         self._floor = [0.5 * sum(t.importance * tol2 for t in level if t.hard) + 1e-14 for level in problem.levels]
         self._merit_weights = [PRIORITY_WEIGHT ** k for k in range(len(problem.levels))]
-        # the report: each condition's static entry, the tasks evaluated only for it (switched off), and where the
-        # frame tasks' residuals live (rows of the levels' state buffers, gathered in one copy)
-        tasks = problem.tasks
-        self._report_static = tuple((i, t.label, t.level, t.importance, t.hard) for i, t in enumerate(tasks))
-        self._report_refresh = [t for t in tasks if t.importance == 0.0 or t.max_rows == 0]
-        sources = [rows for rows in self.levels if rows.frames]
-        order = [t for rows in sources for t in rows.frames]
-        self._report_sources = [rows.state for rows in sources]
-        perm = [order.index(t) for t in tasks] if tasks and len(order) == len(tasks) else None
-        self._report_perm = None if perm is None else (slice(None) if perm == sorted(perm) else np.array(perm))
+        self._reporter = ReportAssembly(problem, self.levels, self.limits)
         self._drift = [0.5 * sum(t.importance for t in level if t.hard) * DRIFT_M ** 2 for level in problem.levels]
         self._tol_p = opts.position_tolerance_m
         self._tol_r = opts.orientation_tolerance_rad
-        self._scratch_e = np.zeros(max([t.max_rows for t in problem.tasks] + [1]))
         # clamps of the last step, kept across runs so that a drag's next move starts with them
         self._warm: Clamps = {}
         # the configuration of the last evaluation (data and task rows are valid there), its costs,
@@ -239,7 +230,7 @@ class IkSolver:
                 iterations += more
         if status is IkStatus.CONVERGED and not self._hard_met(n):
             status = IkStatus.INFEASIBLE
-        return q, self._report(q, c, status, iterations, records, costs)
+        return q, self._reporter.build(self.model, self.data, q, c, status, iterations, records, costs)
 
     def _iterate(self, q: np.ndarray, c: np.ndarray | None, n_active: int, max_iterations: int,
                  records: list[IterationRecord], costs: list[float] | None = None
@@ -377,23 +368,6 @@ class IkSolver:
         if log is not None:
             log.write(f"ik {it:3d} {'ok ' if accepted else 'rej'} pos {max_p:.3e} m rot {max_r:.3e} rad "
                       f"step {step_size:.3e} lambda2 {lam2:.1e} clamped {n_clamped}\n")
-
-    def _report(self, q: np.ndarray, c: np.ndarray | None, status: IkStatus, iterations: int,
-                records: list[IterationRecord], costs: list[float]) -> IkReport:
-        problem = self.problem
-        for task in self._report_refresh:  # switched off: its residual all the same
-            task.update(self.model, self.data, q, self._scratch_e)
-        perm = self._report_perm
-        if perm is not None:  # every condition is a frame task of a level: one gather of their residuals
-            sources = self._report_sources
-            state = sources[0] if len(sources) == 1 else np.concatenate(sources)
-            errors = state[perm, :2].copy()  # perm: the identity as a slice, or an index array
-        else:
-            errors = np.array([(t.err_pos_m, t.err_rot_rad) for t in problem.tasks]).reshape(-1, 2)
-        limits = self.limits
-        limit_state = None if c is None else (c, limits.low, limits.high, limits.names)
-        return IkReport.from_values(status, iterations, tuple(records), problem.start_projected, tuple(costs),
-                                    self._report_static, errors, (self._tol_p, self._tol_r), limit_state)
 
 
 def solve_ik(kin: KinematicModel, q0: np.ndarray, conditions: Sequence[Condition],

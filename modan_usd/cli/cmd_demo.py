@@ -68,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     jump = summary["jump"]
     rms = (jump["metrics_before"]["root_force_rms_N"], jump["metrics_after"]["root_force_rms_N"])
     lines.append(f"  jump: {jump['frames']} frames from {jump['keys']} keys, optimize {jump['status']}, root residual "
-                 f"{rms[0]:.1f} -> {rms[1]:.2f} N RMS, {jump['contacts_per_frame_max']} ground contacts at most")
+                 f"{rms[0]:.1f} -> {rms[1]:.2f} N RMS, at most {jump['contacts_per_frame_max']} body-ground contact "
+                 "points per frame (coal, 5 mm)")
     rt = summary["retarget"]
     lines.append(f"  retarget: the jump on a 2x character, {rt.get('frames')} frames (Froude), "
                  f"{rt.get('links_fixed_by_hand')} links fixed by hand, contacts held: "

@@ -99,8 +99,7 @@ class PoseDrag:
             if sp is None:
                 out.append(Pin(p, **extra))
             elif sp.active_at(time):
-                out.append(Pin(p, sp.hold, point_m=sp.point_m, p_world_target_m=sp.p_world_target_m,
-                               R_world_target=sp.R_world_target, **extra))
+                out.append(Pin.from_stored(sp, **extra))
         return out
 
     def held_at(self, time: float) -> tuple[str, ...]:

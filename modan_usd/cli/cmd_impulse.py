@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--at {args.at:g} s is outside the motion ({start:g}-{end:g} s)")
     settings = ResponseSettings(time_constant_s=args.time_constant, return_s=args.return_time)
     settings.resolved()
-    contacts = _contacts(stage, kin, motion, args.prim)
+    contacts = _contacts(stage, kin, motion.times_s, args.prim)
     result = apply_impulse(kin, motion.Q, motion.fps, args.link, args.at - start, impulse, point, contacts, settings)
     changed = np.flatnonzero(np.abs(result.Q - motion.Q).max(axis=1) > 0.0)
     edit = open_edit_stage(args.stage, out)

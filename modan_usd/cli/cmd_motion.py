@@ -57,15 +57,14 @@ def _load(stage_path: str, prim: str | None):
     return stage, kin
 
 
-def _contacts(stage, kin, motion, prim):
-    """The stage's contacts on the motion's frames (``motion``: a Motion or its (F,) frame times, s), or None."""
+def _contacts(stage, kin, times_s, prim):
+    """The stage's contacts on the frames at ``times_s`` (s), or None when it stores none."""
     from modan_usd.solvers.motion import foot_contact_points, schedule_from_intervals
     from modan_usd.usd.motion_stage import contact_intervals_s
 
     intervals = contact_intervals_s(stage, prim)
     if not intervals:
         return None  # detected by the solver
-    times_s = motion.times_s if hasattr(motion, "times_s") else np.asarray(motion, dtype=float)
     return schedule_from_intervals(foot_contact_points(kin), times_s, intervals)
 
 
@@ -97,9 +96,7 @@ def run_interpolate(args: argparse.Namespace) -> int:
         stored = [] if args.no_stored_pins else _stage_pins(stage, args.prim)
         times, _ = frame_grid(keys, fps)
         contacts = _contacts(stage, kin, times, args.prim)
-        pins = [(Pin(p.link, p.hold, point_m=p.point_m, p_world_target_m=p.p_world_target_m,
-                     R_world_target=p.R_world_target, importance=p.importance, level=p.level),
-                 p.start_time / tcps, p.end_time / tcps) for p in stored]
+        pins = [(Pin.from_stored(p), p.start_time / tcps, p.end_time / tcps) for p in stored]
         motion, _ = interpolate_dynamic(kin, keys, fps, args.method, contacts=contacts, pins=pins)
     else:
         motion = interpolate_configurations(kin, keys, fps, args.method)
@@ -138,7 +135,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         raise InputError(f"--max-iter {args.max_iter} must be >= 1")
     stage, kin = _load(args.stage, args.prim)
     motion, tcps = _motion_from_stage(stage, kin, args.prim)
-    contacts = _contacts(stage, kin, motion, args.prim)
+    contacts = _contacts(stage, kin, motion.times_s, args.prim)
     options = OptimizeOptions(relaxation=args.relaxation, epsilon=args.tolerance, max_iter=args.max_iter,
                               keys=args.keys)
     check_options(kin, motion, options)  # bad settings fail before any output
@@ -198,7 +195,7 @@ def run_metrics(args: argparse.Namespace) -> int:
 
     stage, kin = _load(args.stage, args.prim)
     motion, _ = _motion_from_stage(stage, kin, args.prim)
-    contacts = _contacts(stage, kin, motion, args.prim)
+    contacts = _contacts(stage, kin, motion.times_s, args.prim)
     keys = motion.keyframes() if motion.key_mask.sum() >= 2 else None
     metrics = compute_metrics(kin, motion, contacts, reference=keys).as_dict()
     emit(args, metrics | {"frames": motion.n_frames, "fps": motion.fps},

@@ -107,8 +107,7 @@ def run(args: argparse.Namespace) -> int:
         if p.link in drags:
             raise InputError(f"link '{p.link}' is pinned on the stage ({p.name}) and dragged; "
                              "use --no-stored-pins or drag another link")
-        conditions.append(Pin(p.link, p.hold, point_m=p.point_m, p_world_target_m=p.p_world_target_m,
-                              R_world_target=p.R_world_target, importance=p.importance, level=p.level))
+        conditions.append(Pin.from_stored(p))
     if not drags and not orients:
         message("pose: nothing is dragged; the pose only moves into the joint ranges")
     conditions.append(Posture("start", level=max([1, *[c.level + 1 for c in conditions]])))

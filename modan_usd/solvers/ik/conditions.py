@@ -24,6 +24,8 @@ from typing import Literal
 
 from numpy.typing import ArrayLike
 
+from modan_usd.character.annotations import StoredPin
+
 Hold = Literal["position", "orientation", "both"]
 HOLDS: tuple[str, ...] = ("position", "orientation", "both")
 
@@ -51,6 +53,17 @@ class Pin:
     R_world_target: ArrayLike | None = None
     importance: float = 1.0
     level: int = 0
+
+    @classmethod
+    def from_stored(cls, stored: StoredPin, *, level: int | None = None, importance: float | None = None) -> Pin:
+        """The pin a stage pin (``ModanPin`` of kind ``pin``) describes; ``level`` / ``importance`` override its own.
+
+        Its time range is the caller's to apply (:meth:`StoredPin.active_at`).
+        """
+        return cls(stored.link, stored.hold, point_m=stored.point_m, p_world_target_m=stored.p_world_target_m,
+                   R_world_target=stored.R_world_target,
+                   importance=stored.importance if importance is None else importance,
+                   level=stored.level if level is None else level)
 
 
 @dataclass(frozen=True)

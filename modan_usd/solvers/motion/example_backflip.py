@@ -43,6 +43,7 @@ from modan_usd.solvers.motion.examples import (
     humanoid,
     motion_from_keys,
     place_flight_key,
+    secant_root,
 )
 from modan_usd.solvers.motion.keyframes import Keyframes, Motion
 
@@ -60,14 +61,7 @@ def _at_height(kin: KinematicModel, build, height_m: float, knee0: float, z_com:
     def at(knee: float) -> np.ndarray:
         return balance(kin, lambda z: build(knee, z), z_com, z0)
 
-    a, b = knee0, knee0 + 0.1
-    fa, fb = com(kin, at(a))[1] - height_m, com(kin, at(b))[1] - height_m
-    for _ in range(30):
-        if abs(fb) < 1e-6 or fb == fa:
-            break
-        a, b, fa = b, b - fb * (b - a) / (fb - fa), fb
-        fb = com(kin, at(b))[1] - height_m
-    return at(b)
+    return at(secant_root(lambda knee: com(kin, at(knee))[1] - height_m, knee0, knee0 + 0.1))
 
 
 def push_profile(v_mps: float, T_s: float, d_m: float, end_accel_mps2: float):

@@ -182,16 +182,23 @@ def _joints_of(P: Poser, q: np.ndarray) -> dict[str, object]:
     return out
 
 
-def balance(kin: KinematicModel, build, target_z: float, z0: float = 0.0) -> np.ndarray:
-    """The key ``build(root_z)`` whose centre of mass lies at ``target_z`` (forward), by the secant method."""
-    a, b = z0 - 0.05, z0 + 0.05
-    fa, fb = com(kin, build(a))[2] - target_z, com(kin, build(b))[2] - target_z
+def secant_root(f, a: float, b: float) -> float:
+    """A root of ``f`` by the secant method from ``a`` and ``b``: ``|f| < 1e-6`` or 30 steps.
+
+    The test keys' one-dimensional fits (a centre of mass placed forward or at a height); a few key builds each.
+    """
+    fa, fb = f(a), f(b)
     for _ in range(30):
         if abs(fb) < 1e-6 or fb == fa:
             break
         a, b, fa = b, b - fb * (b - a) / (fb - fa), fb
-        fb = com(kin, build(b))[2] - target_z
-    return build(b)
+        fb = f(b)
+    return b
+
+
+def balance(kin: KinematicModel, build, target_z: float, z0: float = 0.0) -> np.ndarray:
+    """The key ``build(root_z)`` whose centre of mass lies at ``target_z`` (forward), by the secant method."""
+    return build(secant_root(lambda z: com(kin, build(z))[2] - target_z, z0 - 0.05, z0 + 0.05))
 
 
 def arms(down: float = 1.25, forward_left: float = 0.0, forward_right: float = 0.0, elbow: float = 0.3,

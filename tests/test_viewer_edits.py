@@ -208,6 +208,11 @@ def test_the_app_passes_its_stage_pins_to_the_drag(pinned_walk):
     app = App(Document(pinned_walk))
     assert set(app.stage_pins) == {"LeftHand"} and app.stage_pins["LeftHand"].name == "HandPin"
     np.testing.assert_allclose(app.stage_pins["LeftHand"].p_world_target_m, [0.4, 1.1, 0.3], atol=1e-6)
+    app.gizmo.set_mode("translate")
+    assert app.gizmo.begin("RightHand")  # a still-frame drag, as the mouse's
+    assert app.drag.stored["LeftHand"] is app.stage_pins["LeftHand"] and app.drag.held_at(app.state.time)
+    conditions = app.drag._pin_conditions(app.state.time)
+    np.testing.assert_allclose(conditions[0].p_world_target_m, [0.4, 1.1, 0.3], atol=1e-6)  # the stored target
 
 
 def test_a_viewer_pin_kept_in_the_layer_is_a_stage_pin_next_time(pinned_walk, tmp_path):

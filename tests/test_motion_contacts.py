@@ -171,3 +171,31 @@ def test_walk_contacts_alternate(kin):
     assert (on_left | on_right).all()  # always on at least one foot
     assert (on_left & ~on_right).any() and (on_right & ~on_left).any()  # single stance on each side
     _ = pin  # Pinocchio is the reference everywhere else
+
+
+def test_compiled_distribution_matches_the_numpy_steps():
+    """The passes' distribution (no aim updates) compiled and in NumPy: same forces to round-off, same sets."""
+    from dataclasses import replace
+
+    from modan_usd.solvers.motion.dynamics import DynamicsWorkspace
+    from modan_usd.solvers.motion.finite_differences import velocities_accelerations
+    from modan_usd.solvers.motion.friction import DistributionSettings, distribute, friction_pyramid
+    from modan_usd.solvers.motion.layout import joint_layout
+
+    kin = humanoid()
+    motion = walk(kin)
+    schedule = detect_contacts_at_keys(kin, motion)
+    V, A = velocities_accelerations(kin, motion.Q, motion.fps)
+    sweep = DynamicsWorkspace(kin, schedule.points).sweep(motion.Q, V, A)
+    settings = replace(DistributionSettings(), limit_updates=0)
+    edges = np.broadcast_to(friction_pyramid(0.8, kin.character.up_vector), schedule.active.shape + (4, 3))
+    limit = joint_layout(kin).torque_limit_nm * 0.5  # some joints over: the limit rows are exercised
+    out = {}
+    for compiled in (True, False):
+        first = distribute(sweep.g, sweep.J_points, schedule.active, edges, 0, settings, limit, compiled=compiled)
+        out[compiled] = (first, distribute(sweep.g, sweep.J_points, schedule.active, edges, 0, settings, limit,
+                                           first.free_sets, compiled=compiled))
+    for a, b in zip(out[True], out[False], strict=True):
+        np.testing.assert_allclose(a.forces_N, b.forces_N, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(a.root_columns, b.root_columns, rtol=1e-12, atol=1e-12)
+        assert np.array_equal(a.free_sets, b.free_sets)

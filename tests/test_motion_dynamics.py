@@ -183,3 +183,62 @@ def test_frame_table_is_a_live_view_of_the_frame_placements():
     pin.framesForwardKinematics(kin.model, data, pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)))
     for f in range(kin.model.nframes):
         assert np.array_equal(homogeneous(table[f]), data.oMf[f].homogeneous)
+
+
+def test_contact_point_jacobians_match_pinocchio():
+    """The sweep's contact points (compiled from ``data.J`` and the joint placements) against Pinocchio's frame
+    Jacobian of each point's link (``LOCAL_WORLD_ALIGNED``) shifted to the point, and its placement."""
+    kin = humanoid()
+    model, data = kin.model, kin.create_data()
+    rng = np.random.default_rng(7)
+    F = 5
+    Q = np.array([pin.randomConfiguration(model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+    points = foot_contact_points(kin)
+    for inertia in (True, False):
+        sweep = DynamicsWorkspace(kin, points).sweep(Q, rng.normal(size=(F, kin.nv)), rng.normal(size=(F, kin.nv)),
+                                                     inertia=inertia)
+        for i in range(F):
+            pin.computeJointJacobians(model, data, Q[i])
+            pin.updateFramePlacements(model, data)
+            for k, point in enumerate(points):
+                fid = int(kin.frame_ids[kin.character.index(point.link)])
+                J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+                offset = data.oMf[fid].rotation @ np.asarray(point.point_m)
+                np.testing.assert_allclose(sweep.p_points[i, k], data.oMf[fid].translation + offset, atol=1e-12)
+                shifted = J[:3] - np.cross(offset, J[3:].T).T
+                np.testing.assert_allclose(sweep.J_points[i, k], shifted, atol=1e-12)
+
+
+def test_minv_is_computed_on_demand_and_kept_with_its_frames():
+    kin = humanoid()
+    rng = np.random.default_rng(8)
+    F = 4
+    Q = np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+    V, A = rng.normal(size=(F, kin.nv)), rng.normal(size=(F, kin.nv))
+    ws = DynamicsWorkspace(kin, foot_contact_points(kin))
+    first = ws.sweep(Q, V, A).Minv.copy()
+    data = kin.create_data()
+    for i in range(F):
+        assert np.array_equal(first[i], pin.computeMinverse(kin.model, data, Q[i]))
+    Q2 = Q.copy()
+    Q2[1:] = [pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F - 1)]
+    again = ws.sweep(Q2, V, A, slot=0)
+    assert np.array_equal(again.Minv[0], first[0])  # a kept frame keeps its inverse
+    np.testing.assert_allclose(again.M[1] @ again.Minv[1], np.eye(kin.nv), atol=1e-8)
+    ws.sweep(Q, V, A, slot=0)
+    with pytest.raises(RuntimeError, match="swept again"):
+        _ = again.Minv
+
+
+def test_spd_kernels_match_lapack():
+    from modan_usd.solvers.motion.spd_kernels import spd_inverse, spd_solve
+
+    rng = np.random.default_rng(9)
+    X = rng.normal(size=(7, 5, 9))
+    A = X @ X.transpose(0, 2, 1) + 1e-3 * np.eye(5)
+    B = rng.normal(size=(7, 5, 3))
+    np.testing.assert_allclose(spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(spd_solve(A, B[..., 0]), np.linalg.solve(A, B[..., :1])[..., 0], rtol=1e-10)
+    np.testing.assert_allclose(spd_inverse(A), np.linalg.inv(A), rtol=1e-10, atol=1e-12)
+    A[2] = -np.eye(5)  # not positive definite: that frame by LU
+    np.testing.assert_allclose(spd_solve(A, B)[2], -B[2])

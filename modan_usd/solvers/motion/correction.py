@@ -31,6 +31,7 @@ import numpy as np
 from modan_usd.errors import InputError
 from modan_usd.solvers.motion.packing import packed_order, take
 from modan_usd.solvers.motion.projection import ConstraintRows, inertia_projection
+from modan_usd.solvers.motion.spd_kernels import spd_solve
 
 DYNAMICS_MODES: tuple[str, ...] = ("hybrid", "forward")
 
@@ -40,7 +41,7 @@ def _regularized_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray:
     scale = np.einsum("fii->f", G) / max(n, 1)
     G = G.copy()
     G[:, np.arange(n), np.arange(n)] += 1e-10 * scale[:, None] + 1e-12
-    return np.linalg.solve(G, r[..., None])[..., 0]
+    return spd_solve(G, r)
 
 
 def acceleration_correction(delta: np.ndarray, M: np.ndarray | None, Minv: np.ndarray, force_rows: np.ndarray,

@@ -4,15 +4,17 @@ Per frame ``i`` (one reused ``pin.Data``; the only per-frame Python work is
 the Pinocchio calls and copies into stacked arrays):
 
 * ``g_i = RNEA(q_i, v_i, a_i) = M(q_i) a_i + b(q_i, v_i)``;
-* ``M(q_i)`` (CRBA) and ``M(q_i)^-1`` (``computeMinverse``), for forward
+* ``M(q_i)`` (CRBA, world convention: it also fills the joint placements and
+  Jacobians), and on demand ``M(q_i)^-1`` (``computeMinverse``), for forward
   dynamics as ``a = M^-1 (tau - b)`` (the same accelerations as ABA) and the
-  inertia-weighted corrections;
-* the Jacobians (``LOCAL_WORLD_ALIGNED``) and placements of the links that
-  carry contact points, the root placement and the centre of mass.
+  inertia-weighted corrections: only the motions a pass accepts need it;
+* the positions and Jacobians (world axes) of the contact points, from the
+  joint Jacobians and placements in one compiled pass, the root placement
+  and the centre of mass.
 
 A frame whose ``q`` equals (bit for bit) the one last swept into the same
 buffer slot, or into the other slot, keeps or copies its configuration-only
-quantities (``M``, ``M^-1``, link Jacobians and placements) instead of
+quantities (``M``, ``M^-1``, contact Jacobians and placements) instead of
 recomputing them: held key frames and the segments a line-search try leaves
 unchanged then cost one RNEA each.
 
@@ -24,8 +26,8 @@ centre of mass.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -33,7 +35,7 @@ import pinocchio as pin
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
 from modan_usd.solvers.motion.rotations import skew
-from modan_usd.solvers.motion.sweep_kernels import point_link_jacobians, quaternion_matrices
+from modan_usd.solvers.motion.sweep_kernels import contact_points, quaternion_matrices
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
 
@@ -44,37 +46,48 @@ class Sweep:
     Attributes:
         g: (F, nv) inverse-dynamics generalized forces ``M a + b``.
         M: (F, nv, nv) joint-space inertia, or None when not asked for.
-        Minv: (F, nv, nv) its inverse, or None.
         J_points: (F, P, 3, nv) Jacobians of the contact points (world axes).
         p_points: (F, P, 3) world positions of the contact points, m.
         R_root: (F, 3, 3) root rotation in the world.
         p_root: (F, 3) root position, m.
         com: (F, 3) centre of mass, m.
+        inverse: Computes ``M^-1`` on first use (see :attr:`Minv`), or None without inertia.
     """
 
     g: np.ndarray
     M: np.ndarray | None
-    Minv: np.ndarray | None
     J_points: np.ndarray
     p_points: np.ndarray
     R_root: np.ndarray
     p_root: np.ndarray
     com: np.ndarray
+    inverse: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+
+    @property
+    def Minv(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
+        """(F, nv, nv) ``M^-1`` (``computeMinverse``), computed when first asked for (None without inertia).
+
+        Trial motions of the line search that are not accepted never need it.
+        """
+        return None if self.inverse is None else self.inverse()
 
 
 class _SlotBuffers:
     """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at.
 
-    Link placements are kept as :func:`.frame_table` rows (R column-major, then t); ``J_joints`` holds
-    each frame's joint Jacobians ``data.J`` (world axes at the origin), from which the links' follow.
+    ``J_joints`` and ``P_joints`` hold each frame's joint Jacobians ``data.J`` (world axes at the origin)
+    and joint placements (:func:`.joint_table` rows), from which the contact points' follow;
+    ``inverted`` marks the frames whose ``Minv`` is computed.
     """
 
-    PER_Q = ("M", "Minv", "J_points", "p_points", "R_root", "p_root", "com")  # what a frame's q alone gives
+    PER_Q = ("M", "J_points", "p_points", "R_root", "p_root", "com")  # what a frame's q alone gives
 
-    def __init__(self, F: int, nq: int, nv: int, L: int, P: int) -> None:
+    def __init__(self, F: int, nq: int, nv: int, nj: int, P: int, *, inertia: bool = True) -> None:
         self.Q_rad = np.full((F, nq), np.nan)
-        self.M, self.Minv = np.empty((F, nv, nv)), np.empty((F, nv, nv))
-        self.J_joints, self.P_links = np.empty((F, 6, nv)), np.empty((F, L, 12))
+        n = nv if inertia else 0
+        self.M, self.Minv = np.empty((F, n, n)), np.empty((F, n, n))
+        self.inverted = np.zeros(F, dtype=bool)
+        self.J_joints, self.P_joints = np.empty((F, 6, nv)), np.empty((F, nj, 12))
         self.J_points, self.p_points = np.empty((F, P, 3, nv)), np.empty((F, P, 3))
         self.R_root, self.p_root, self.com = np.empty((F, 3, 3)), np.empty((F, 3)), np.empty((F, 3))
 
@@ -90,7 +103,7 @@ class DynamicsWorkspace:
             points: Contact points whose Jacobians each sweep returns.
         """
         self.kin = kin
-        self.model = kin.model
+        self.model = model = kin.model
         self.data = kin.create_data()
         self.points = tuple(points)
         links = sorted({kin.character.index(p.link) for p in self.points})
@@ -99,17 +112,15 @@ class DynamicsWorkspace:
         self.point_link = np.array([slot[kin.character.index(p.link)] for p in self.points], dtype=int)
         self.point_local = np.array([p.point_m for p in self.points], dtype=float).reshape(-1, 3)
         self.root_joint = int(kin.joint_ids[0])
-        self._frame_rows = frame_table(self.model, self.data)
-        self._link_frames = np.array(self.link_frames, dtype=int)
+        self._frame_rows = frame_table(model, self.data)
         # a link frame placed on its joint's frame (identity placement, as every moving link's is) has the
-        # joint's placement, and its LOCAL_WORLD_ALIGNED Jacobian is the joint Jacobians' support columns
-        # shifted to its origin: computed here for all fresh frames at once (bit for bit getFrameJacobian's)
-        model = self.model
+        # joint's placement: its points' Jacobians follow from the joint Jacobians (sweep_kernels.contact_points)
         link_joints = [int(model.frames[f].parentJoint) for f in self.link_frames]
         self._direct = all(np.array_equal(model.frames[f].placement.homogeneous, np.eye(4)) for f in self.link_frames)
         self._joint_rows = joint_table(model, self.data)
-        self._link_joints = np.array(link_joints, dtype=int)
-        self._J_data = self.data.J  # live (6, nv) view, filled by computeMinverse's forward pass
+        self._point_joint = np.array(link_joints, dtype=np.int64)[self.point_link] if self.points \
+            else np.zeros(0, dtype=np.int64)
+        self._J_data = self.data.J  # live (6, nv) view, filled by crba (WORLD) and computeJointJacobians
         support = np.zeros((len(link_joints), kin.nv), dtype=bool)
         for k, j in enumerate(link_joints):
             for s in model.supports[j]:
@@ -122,7 +133,7 @@ class DynamicsWorkspace:
         # fresh (F, nv, nv) arrays cost page faults every call; reuse one set per slot
         key = (slot, F)
         if key not in self._slots:
-            self._slots[key] = _SlotBuffers(F, self.kin.nq, self.kin.nv, len(self.link_frames), len(self.points))
+            self._slots[key] = _SlotBuffers(F, self.kin.nq, self.kin.nv, self.model.njoints, len(self.points))
         return self._slots[key]
 
     def forget(self, slot: int | None = None) -> None:
@@ -130,20 +141,28 @@ class DynamicsWorkspace:
         for (s, _), buffers in self._slots.items():
             if slot is None or s == slot:
                 buffers.Q_rad.fill(np.nan)
+                buffers.inverted.fill(False)
+
+    def forget_inverse(self, slot: int, frames: np.ndarray) -> None:
+        """Drop the ``M^-1`` of some frames (mask) of a slot, so that its next use recomputes them."""
+        for (s, _), buffers in self._slots.items():
+            if s == slot:
+                buffers.inverted[frames] = False
 
     def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0) -> Sweep:
         """Run the per-frame Pinocchio calls.
 
-        With ``inertia``, the configuration-only quantities (``M``, ``M^-1``, link Jacobians and
-        placements) of a frame whose ``q`` equals, bit for bit, the one last swept into this slot
+        With ``inertia``, the configuration-only quantities (``M``, ``M^-1``, contact-point Jacobians
+        and placements) of a frame whose ``q`` equals, bit for bit, the one last swept into this slot
         are kept, and those equal to the other slot's are copied from there: Pinocchio's results
-        depend on ``q`` alone, so the sweep returns exactly what recomputing them would.
+        depend on ``q`` alone, so the sweep returns exactly what recomputing them would. ``M^-1`` is
+        computed only when the sweep's :attr:`Sweep.Minv` is first read.
 
         Args:
             Q: (F, nq) configurations.
             V: (F, nv) velocities.
             A: (F, nv) accelerations.
-            inertia: Also compute ``M`` and ``M^-1`` on every frame.
+            inertia: Also compute ``M`` (and, on demand, ``M^-1``) on every frame.
             slot: Which of the workspace's reused buffers to fill: with ``inertia``, every array of
                 the sweep but ``g`` is a view of them and stays valid until the next sweep into
                 the same slot (callers keep one evaluation per slot and never write into them).
@@ -152,76 +171,84 @@ class DynamicsWorkspace:
             The stacked quantities.
         """
         model, data = self.model, self.data
-        F, nv, L = Q.shape[0], self.kin.nv, len(self.link_frames)
+        F, nv = Q.shape[0], self.kin.nv
         g = np.empty((F, nv))
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        frames = self.link_frames
         if not inertia:
-            J_links = np.empty((F, L, 6, nv))
-            T_links = np.empty((F, L, 4, 4))
-            com = np.empty((F, 3))
+            buf = _SlotBuffers(F, self.kin.nq, nv, self.model.njoints, len(self.points), inertia=False)
             for i in range(F):
-                q = Q[i]
-                g[i] = pin.rnea(model, data, q, V[i], A[i])
-                pin.computeJointJacobians(model, data, q)
-                for k, fid in enumerate(frames):
-                    J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)
-                    T_links[i, k] = data.oMf[fid].homogeneous
-                com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
-            R_root, p_root = self._root_placements(Q)
-            J_points, p_points = self._points(J_links[:, self.point_link], T_links)
-            return Sweep(g, None, None, J_points, p_points, R_root, p_root, com)
+                g[i] = pin.rnea(model, data, Q[i], V[i], A[i])
+                pin.computeJointJacobians(model, data, Q[i])
+                buf.com[i] = pin.centerOfMass(model, data, pin.POSITION, False)
+                self._keep_placements(buf, i)
+            self._fill_points(buf, Q, np.arange(F))
+            return Sweep(g, None, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com)
         buf = self._buffers(slot, F)
-        M, Minv, J_joints, P_links = buf.M, buf.Minv, buf.J_joints, buf.P_links
-        direct, J_data = self._direct, self._J_data
-        table, link_frames = (self._joint_rows, self._link_joints) if direct else (self._frame_rows, self._link_frames)
-        J_links = None if direct else np.empty((F, L, 6, nv))
+        M = buf.M
         kept = (Q == buf.Q_rad).all(axis=1)
         other = self._slots.get((1 - slot, F))
         copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
+        world = pin.Convention.WORLD
         for i, (keep, copy) in enumerate(zip(kept.tolist(), copied.tolist(), strict=True)):
             q = Q[i]
             g[i] = pin.rnea(model, data, q, V[i], A[i])
             if keep or copy:
                 continue
-            M[i] = pin.crba(model, data, q)
-            # computeMinverse's forward pass fills the joint Jacobians and placements (as
-            # computeJointJacobians does, bit for bit), which the frame Jacobians read
-            Minv[i] = pin.computeMinverse(model, data, q)
-            if direct:
-                J_joints[i] = J_data
-            else:
-                for k, fid in enumerate(frames):
-                    J_links[i, k] = pin.getFrameJacobian(model, data, fid, lwa)  # also writes data.oMf[fid]
-            P_links[i] = table[link_frames]
+            # crba in world convention also computes the joint placements and Jacobians
+            # (bit for bit computeJointJacobians'), which the contact points' read
+            M[i] = pin.crba(model, data, q, world)
+            self._keep_placements(buf, i)
         fresh = np.flatnonzero(~kept & ~copied)
+        buf.inverted[fresh] = False
         if fresh.size:
-            # the configuration-only quantities of the fresh frames (each frame's arithmetic is its own)
-            R, p = self._root_placements(Q[fresh])
-            buf.R_root[fresh], buf.p_root[fresh] = R, p
+            self._fill_points(buf, Q, fresh)
+            R, p = buf.R_root[fresh], buf.p_root[fresh]
             buf.com[fresh] = p + (R @ self._com_in_root(M, fresh)[..., None])[..., 0]
-            T_fresh = homogeneous(P_links[fresh])
-            Jl = self._point_links(J_joints[fresh], T_fresh) if direct \
-                else J_links[fresh[:, None], self.point_link[None, :]]
-            buf.J_points[fresh], buf.p_points[fresh] = self._points(Jl, T_fresh)
         pulled = np.flatnonzero(copied)
         if pulled.size:
             for name in _SlotBuffers.PER_Q:
                 getattr(buf, name)[pulled] = getattr(other, name)[pulled]
+            have = pulled[other.inverted[pulled]]
+            buf.Minv[have] = other.Minv[have]
+            buf.inverted[pulled] = other.inverted[pulled]
         buf.Q_rad[~kept] = Q[~kept]
-        return Sweep(g, M, Minv, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com)
+        return Sweep(g, M, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com,
+                     inverse=lambda: self._inverse(buf, Q))
 
-    def _point_links(self, J: np.ndarray, T_links: np.ndarray) -> np.ndarray:
-        """(n, P, 6, nv) each contact point's link Jacobian (``LOCAL_WORLD_ALIGNED``) from (n, 6, nv) ``data.J``."""
-        origins = np.ascontiguousarray(T_links[:, self.point_link][..., :3, 3])
-        return point_link_jacobians(J, origins, self._point_support)
+    def _keep_placements(self, buf: _SlotBuffers, i: int) -> None:
+        """Store frame ``i``'s joint Jacobians and placements (or, off the joints, its link Jacobians)."""
+        if self._direct:
+            buf.J_joints[i] = self._J_data
+            buf.P_joints[i] = self._joint_rows
+            return
+        if not hasattr(buf, "J_links"):
+            F, L = buf.Q_rad.shape[0], len(self.link_frames)
+            buf.J_links, buf.P_links = np.empty((F, L, 6, self.kin.nv)), np.empty((F, L, 12))
+        for k, fid in enumerate(self.link_frames):
+            buf.J_links[i, k] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+        buf.P_links[i] = self._frame_rows[self.link_frames]  # getFrameJacobian also wrote data.oMf
 
-    def _points(self, Jl: np.ndarray, T_links: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Contact-point Jacobians (n, P, 3, nv) and positions (n, P, 3) from links' (n, P, 6, nv), (n, L, 4, 4)."""
-        T_points = T_links[:, self.point_link]
-        offsets = (T_points[..., :3, :3] @ self.point_local[None, :, :, None])[..., 0]
-        p_points = offsets + T_points[..., :3, 3]
-        return Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:], p_points
+    def _fill_points(self, buf: _SlotBuffers, Q: np.ndarray, frames: np.ndarray) -> None:
+        """Contact points, root placements of some frames into the buffers."""
+        buf.R_root[frames], buf.p_root[frames] = self._root_placements(Q[frames])
+        if self._direct:
+            contact_points(buf.J_joints, buf.P_joints, self._point_joint, self.point_local, self._point_support,
+                           frames, buf.J_points, buf.p_points)
+            return
+        T = homogeneous(buf.P_links[frames][:, self.point_link])
+        Jl = buf.J_links[frames][:, self.point_link]
+        offsets = (T[..., :3, :3] @ self.point_local[None, :, :, None])[..., 0]
+        buf.p_points[frames] = offsets + T[..., :3, 3]
+        buf.J_points[frames] = Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:]
+
+    def _inverse(self, buf: _SlotBuffers, Q: np.ndarray) -> np.ndarray:
+        """``buf.Minv``, computing the frames not yet inverted (``buf`` must still hold ``Q``)."""
+        if not (Q == buf.Q_rad).all():
+            raise RuntimeError("this sweep's slot was swept again since: its M^-1 is gone")
+        model, data = self.model, self.data
+        for i in np.flatnonzero(~buf.inverted).tolist():
+            buf.Minv[i] = pin.computeMinverse(model, data, Q[i])
+        buf.inverted[:] = True
+        return buf.Minv
 
     def _root_placements(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotation and position of the root joint frame, from ``q`` directly (free root) or FK."""

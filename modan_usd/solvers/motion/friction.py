@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from modan_usd.errors import InputError
+from modan_usd.solvers.motion.distribution_kernel import distribute_frames
 from modan_usd.solvers.motion.nnls import nnls_rows
 from modan_usd.solvers.motion.packing import packed_order, take
 
@@ -209,7 +210,7 @@ def _limit_rows(g: np.ndarray, Jc: np.ndarray, edge_dirs: np.ndarray, Br: np.nda
 
 def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.ndarray, root_v: int,
                settings: DistributionSettings, torque_limit_nm: np.ndarray | None = None,
-               free0: np.ndarray | None = None) -> Distribution:
+               free0: np.ndarray | None = None, *, compiled: bool = True) -> Distribution:
     """Best contact forces inside the friction pyramids, frame by frame.
 
     When ``torque_limit_nm`` is given, frames where a joint would need more
@@ -230,6 +231,8 @@ def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.
         settings: Weights.
         torque_limit_nm: (nv,) joint torque limits (inf on the root rows), or None.
         free0: Warm start from a previous call.
+        compiled: Without aim updates (``limit_updates = 0``, the passes' setting), solve in one compiled
+            call (:mod:`.distribution_kernel`; the same steps, rounded differently) instead of in NumPy.
 
     Returns:
         The distribution.
@@ -237,6 +240,8 @@ def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.
     F, P, _, nv = Jc.shape
     E = edge_dirs.shape[2]
     m = P * E
+    if compiled and settings.limit_updates == 0 and root_v >= 0 and torque_limit_nm is not None:
+        return _distribute_compiled(g, Jc, active, edge_dirs, root_v, settings, torque_limit_nm, free0)
     root = slice(root_v, root_v + 6) if root_v >= 0 else slice(0, 0)
     root_columns = np.zeros((F, 6 if root_v >= 0 else 0, m))
     allowed = np.repeat(active, E, axis=1)
@@ -264,6 +269,41 @@ def distribute(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.
                 fallbacks += more
         c[has], free[has] = c_has, free_has
     forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
+    generalized = _generalized(Jc, forces)
+    return Distribution(forces, generalized, g - generalized, free & allowed, root_columns, Jc, edge_dirs, root_v,
+                        fallbacks)
+
+
+def _distribute_compiled(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge_dirs: np.ndarray, root_v: int,
+                         settings: DistributionSettings, torque_limit_nm: np.ndarray,
+                         free0: np.ndarray | None) -> Distribution:
+    """:func:`distribute` without aim updates in one compiled call (:mod:`.distribution_kernel`).
+
+    Frames whose active set does not settle are solved again by the NumPy path (Lawson-Hanson fallback).
+    """
+    F, P, _, nv = Jc.shape
+    E = edge_dirs.shape[2]
+    allowed = np.repeat(active, E, axis=1)
+    free = allowed.copy() if free0 is None else np.asarray(free0, dtype=bool) & allowed
+    limit = np.where(np.isfinite(torque_limit_nm), torque_limit_nm, np.inf)
+    root_columns = np.empty((F, 6, P * E))
+    c, unsettled = distribute_frames(np.ascontiguousarray(g), np.ascontiguousarray(Jc),
+                                     np.ascontiguousarray(active, dtype=bool), np.ascontiguousarray(edge_dirs),
+                                     root_v, root_weights(settings), settings.regularization ** 2, limit,
+                                     settings.limit_weight, free, 10, root_columns)
+    fallbacks = 0
+    if unsettled.any():
+        redo = np.flatnonzero(unsettled)
+        again = distribute(g[redo], Jc[redo], active[redo], edge_dirs[redo], root_v,
+                           settings, torque_limit_nm, None if free0 is None else np.asarray(free0, dtype=bool)[redo],
+                           compiled=False)
+        c[redo] = 0.0
+        free[redo] = again.free_sets
+        fallbacks = again.fallbacks
+        forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
+        forces[redo] = again.forces_N
+    else:
+        forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
     generalized = _generalized(Jc, forces)
     return Distribution(forces, generalized, g - generalized, free & allowed, root_columns, Jc, edge_dirs, root_v,
                         fallbacks)

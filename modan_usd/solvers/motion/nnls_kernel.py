@@ -49,6 +49,34 @@ def _free_solve(B: np.ndarray, b: np.ndarray, free: np.ndarray, lam2: float, A: 
 
 
 @njit(cache=True, nogil=True)
+def solve_one(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndarray, free: np.ndarray, max_steps: int,
+              c: np.ndarray, A: np.ndarray, y: np.ndarray, resid: np.ndarray) -> bool:
+    """The active-set steps of one problem (``B`` r x m): ``c`` and ``free`` updated in place; True once settled.
+
+    ``A`` (r x r), ``y`` and ``resid`` (r,) are workspaces.
+    """
+    r, m = B.shape
+    for _ in range(max_steps):
+        _free_solve(B, b, free, lam2, A, y, c)
+        for p in range(r):
+            s = -b[p]
+            for j in range(m):
+                s += B[p, j] * c[j]
+            resid[p] = s
+        same = True
+        for j in range(m):
+            mu = lam2 * c[j]
+            for p in range(r):
+                mu += resid[p] * B[p, j]
+            new = allowed[j] and c[j] - mu > 0.0
+            same = same and new == free[j]
+            free[j] = new
+        if same:
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def active_set_steps(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndarray, free: np.ndarray,
                      max_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Primal-dual active-set steps on every problem of a batch.
@@ -77,23 +105,5 @@ def active_set_steps(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndar
             any_allowed = any_allowed or allowed[k, j]
         if not any_allowed:
             continue
-        settled[k] = False
-        for _ in range(max_steps):
-            _free_solve(B[k], b[k], free[k], lam2, A, y, c[k])
-            for p in range(r):
-                s = -b[k, p]
-                for j in range(m):
-                    s += B[k, p, j] * c[k, j]
-                resid[p] = s
-            same = True
-            for j in range(m):
-                mu = lam2 * c[k, j]
-                for p in range(r):
-                    mu += resid[p] * B[k, p, j]
-                new = allowed[k, j] and c[k, j] - mu > 0.0
-                same = same and new == free[k, j]
-                free[k, j] = new
-            if same:
-                settled[k] = True
-                break
+        settled[k] = solve_one(B[k], b[k], lam2, allowed[k], free[k], max_steps, c[k], A, y, resid)
     return c, settled

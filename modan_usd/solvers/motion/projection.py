@@ -29,9 +29,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from modan_usd.solvers.motion.contacts import ContactSchedule, runs
-from modan_usd.solvers.motion.packing import packed_order, take
+from modan_usd.solvers.motion.spd_kernels import SPDFactors
 
 
 def planted_targets(schedule: ContactSchedule, p_points: np.ndarray, anchors: np.ndarray, up: np.ndarray,
@@ -89,9 +90,46 @@ def up_index(up: np.ndarray) -> int:
     return int(np.argmax(np.abs(up)))
 
 
+@njit(cache=True, nogil=True)
+def _rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray, frames: np.ndarray, u: int,
+          ground_m: float, on_ground: np.ndarray, ground: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    F, P, _, nv = J_points.shape
+    count = np.zeros(F, dtype=np.int64)
+    for f in range(F):
+        if not frames[f]:
+            continue
+        for p in range(P):
+            if not np.isnan(targets[f, p, 0]):
+                count[f] += 3
+            elif ground and on_ground[p] and p_points[f, p, u] - ground_m < 0.0:
+                count[f] += 1
+    todo = np.flatnonzero(count)
+    width = count.max() if F else 0
+    J = np.zeros((todo.size, width, nv))
+    error = np.zeros((todo.size, width))
+    for t in range(todo.size):
+        f = todo[t]
+        r = 0
+        for p in range(P):
+            if not np.isnan(targets[f, p, 0]):
+                for d in range(3):
+                    J[t, r] = J_points[f, p, d]
+                    error[t, r] = p_points[f, p, d] - targets[f, p, d]
+                    r += 1
+            elif ground and on_ground[p] and p_points[f, p, u] - ground_m < 0.0:
+                J[t, r] = J_points[f, p, u]
+                error[t, r] = p_points[f, p, u] - ground_m
+                r += 1
+    return todo, J, error
+
+
 def contact_rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray, frames: np.ndarray,
                  up: np.ndarray, ground_m: float, on_ground: np.ndarray, *, ground: bool = True) -> ConstraintRows:
     """Rows for planted points (3 each) and, if ``ground``, for ground points below the ground (1 each).
+
+    Per frame the rows follow the points' order (a planted point's three world components, or a
+    ground point's up component), packed to the front; frames with fewer rows are padded with zero
+    rows (one compiled pass).
 
     Args:
         J_points: (F, P, 3, nv) point Jacobians, world axes.
@@ -106,22 +144,8 @@ def contact_rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray
     Returns:
         The rows, packed per frame.
     """
-    F, P, _, nv = J_points.shape
-    u = up_index(up)
-    planted = ~np.isnan(targets[..., 0])
-    height = p_points[..., u] - ground_m
-    below = ~planted & (height < 0.0) & on_ground[None, :] & ground
-    rows = np.zeros((F, P, 3), dtype=bool)
-    rows[planted] = True
-    rows[below, u] = True
-    rows &= frames[:, None, None]
-    err = np.where(planted[..., None], p_points - targets, 0.0)  # a target is NaN in all 3 or none
-    err[..., u] = np.where(below, height, err[..., u])
-    flat = rows.reshape(F, 3 * P)
-    todo = np.flatnonzero(flat.any(axis=1))
-    order, used = packed_order(flat[todo])
-    J = take(J_points.reshape(F, 3 * P, nv), order, rows=todo, weights=used)
-    error = take(err.reshape(F, 3 * P), order, rows=todo, weights=used)
+    todo, J, error = _rows(J_points, p_points, targets, np.ascontiguousarray(frames, dtype=bool), up_index(up),
+                           float(ground_m), np.ascontiguousarray(on_ground, dtype=bool), bool(ground))
     return ConstraintRows(todo, J, error)
 
 
@@ -159,7 +183,7 @@ class Projector:
         S = Jb @ self.Y
         scale = np.einsum("fii->f", S) / R
         S[:, np.arange(R), np.arange(R)] += 1e-10 * scale[:, None] + 1e-12
-        self.S_inv = np.linalg.inv(S)
+        self.S = SPDFactors(S)
 
     def apply(self, x: np.ndarray, *, use_error: bool = True) -> np.ndarray:
         """Add the step to ``x`` (F, nv) in place and return it."""
@@ -169,7 +193,7 @@ class Projector:
         rhs = -(self.rows.J @ x[todo][..., None])[..., 0]
         if use_error:
             rhs -= self.rows.error
-        x[todo] += (self.Y @ (self.S_inv @ rhs[..., None]))[..., 0]
+        x[todo] += (self.Y @ self.S.solve(rhs)[..., None])[..., 0]
         return x
 
 

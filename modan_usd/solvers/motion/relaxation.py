@@ -28,7 +28,7 @@ from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order, take
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
-from modan_usd.solvers.motion.root_step import root_sensitivity, root_step, torque_sensitivity
+from modan_usd.solvers.motion.root_step import absorbed_inverse, root_sensitivity, root_step, torque_sensitivity
 
 
 def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:
@@ -172,7 +172,8 @@ class Relaxation:
         AdT = Ad.transpose(0, 2, 1) @ S
         M_rr = sw.M[:, root, root]
         WM = Ad @ (w[:, None] * M_rr) @ AdT
-        G = Ad @ root_sensitivity(M_rr, dist.root_columns, dist.free_sets, w, reg) @ AdT
+        inner = absorbed_inverse(dist.root_columns, dist.free_sets, w, reg)
+        G = Ad @ root_sensitivity(M_rr, dist.root_columns, dist.free_sets, w, reg, inner=inner) @ AdT
         r_world = (Ad @ (ev.delta[:, root] * w)[..., None])[..., 0]
         rows_G = [G, np.sqrt(opt.stance_damping) * self.in_contact[:, None, None] * WM]
         rows_r = [r_world, np.zeros((F, 6))]
@@ -183,7 +184,7 @@ class Relaxation:
             width = order.shape[1]
             scale = opt.excess_weight / self.ell
             T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, dist.joint_columns(frames),
-                                     dist.root_columns[frames], dist.free_sets[frames], w, reg)
+                                     dist.root_columns[frames], dist.free_sets[frames], w, reg, inner=inner[frames])
             T = np.zeros((F, width, 6))
             x = np.zeros((F, width))
             T[frames] = (take(T_f, order) * (keep[..., None] * scale)) @ AdT[frames]

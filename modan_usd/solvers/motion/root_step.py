@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from modan_usd.solvers.motion.integration import solve_banded_spd
+from modan_usd.solvers.motion.spd_kernels import spd_inverse
 
 STENCIL = np.array([1.0, -2.0, 1.0])
 
@@ -82,8 +83,21 @@ def _band(blocks: np.ndarray, held: np.ndarray, index: np.ndarray, shift: float,
                     ab[upper + r0 + i - c0 - j, c0 + j] += v
 
 
-def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.ndarray, weights: np.ndarray,
+def absorbed_inverse(root_columns: np.ndarray, free_sets: np.ndarray, weights: np.ndarray,
                      regularization: float) -> np.ndarray:
+    """``(B~ B~^T + lambda^2 I)^-1`` (F, 6, 6), ``B~ = W B_r`` the weighted root rows of the active edges.
+
+    Shared by :func:`root_sensitivity` and :func:`torque_sensitivity` (a batched Cholesky solve,
+    :mod:`.spd_kernels`).
+    """
+    B = weights[None, :, None] * root_columns * free_sets[:, None, :]
+    A = B @ B.transpose(0, 2, 1)
+    A[:, np.arange(6), np.arange(6)] += regularization ** 2
+    return spd_inverse(A)
+
+
+def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.ndarray, weights: np.ndarray,
+                     regularization: float, *, inner: np.ndarray | None = None) -> np.ndarray:
     """``G_i = P_i W M_rr,i`` in the root frame of each frame.
 
     Args:
@@ -92,18 +106,19 @@ def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.n
         free_sets: (F, m) active sets of the distribution.
         weights: (6,) root row weights ``W``.
         regularization: ``lambda`` of the distribution.
+        inner: (F, 6, 6) :func:`absorbed_inverse` of the same, if already computed.
 
     Returns:
         (F, 6, 6).
     """
-    B = weights[None, :, None] * root_columns * free_sets[:, None, :]
-    lam2 = regularization ** 2
-    P = lam2 * np.linalg.inv(B @ B.transpose(0, 2, 1) + lam2 * np.eye(6))
-    return P @ (weights[:, None] * M_rr)
+    if inner is None:
+        inner = absorbed_inverse(root_columns, free_sets, weights, regularization)
+    return (regularization ** 2 * inner) @ (weights[:, None] * M_rr)
 
 
 def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, root_columns: np.ndarray,
-                       free_sets: np.ndarray, weights: np.ndarray, regularization: float) -> np.ndarray:
+                       free_sets: np.ndarray, weights: np.ndarray, regularization: float, *,
+                       inner: np.ndarray | None = None) -> np.ndarray:
     """How the joint torques change with a rigid change of the root acceleration, contact forces adapting.
 
     ``d tau = (S M_{:,r} - B_j B~^T (B~ B~^T + lambda^2 I)^-1 W M_rr) da_r`` with ``B~ = W B_r`` the
@@ -118,6 +133,7 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
         free_sets: (F, m) active sets.
         weights: (6,) root row weights ``W``.
         regularization: ``lambda``.
+        inner: (F, 6, 6) :func:`absorbed_inverse` of the same, if already computed.
 
     Returns:
         (F, nj, 6) in the root frame.
@@ -127,8 +143,8 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
     joints[r] = False
     Bt = weights[None, :, None] * root_columns * free_sets[:, None, :]
     Bj = joint_columns * free_sets[:, None, :]
-    lam2 = regularization ** 2
-    inner = np.linalg.inv(Bt @ Bt.transpose(0, 2, 1) + lam2 * np.eye(6))
+    if inner is None:
+        inner = absorbed_inverse(root_columns, free_sets, weights, regularization)
     return M[:, joints][:, :, r] - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M[:, r, r])
 
 

@@ -1,9 +1,7 @@
 """Compiled elementwise glue of the Pinocchio sweep (numba), see :mod:`.dynamics`.
 
-Each kernel does, value for value, the arithmetic of the NumPy expressions it replaces (products,
-differences and sums in the same order, no fused multiply-add, no reassociation), so its results
-are the same bits; it only saves the temporaries and the dozen calls those expressions cost per
-sweep.
+Each kernel replaces a dozen NumPy calls and their temporaries per sweep with one loop over the
+frames; the docstrings give the arithmetic and the tests compare with Pinocchio's own accessors.
 """
 
 from __future__ import annotations
@@ -13,38 +11,47 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def point_link_jacobians(J: np.ndarray, p: np.ndarray, support: np.ndarray) -> np.ndarray:
-    """Each contact point's link Jacobian (``LOCAL_WORLD_ALIGNED``) from the joint Jacobians, as Pinocchio does.
+def contact_points(J: np.ndarray, links: np.ndarray, point_link: np.ndarray, point_local: np.ndarray,
+                   support: np.ndarray, frames: np.ndarray, J_out: np.ndarray, p_out: np.ndarray) -> None:
+    """Contact-point positions and Jacobians (world axes) of some frames, from the joint Jacobians and placements.
 
-    On the support columns of the link's joint: the angular rows of ``J`` as they are, the linear
-    rows minus ``p x w`` (``w`` the angular column, ``p`` the link origin); zero elsewhere
-    (``pin.getFrameJacobian`` of a frame placed on its joint, bit for bit).
+    For a point at ``x`` in the frame of its link (placed on its joint, world placement ``(R, t)``):
+    ``p = R x + t`` and, on the support columns of the link's joint, ``J_p = J_lin - p x w`` with
+    ``J_lin, w`` the linear and angular rows of ``data.J`` (the velocity, in world axes, of the point
+    of the body at the world origin, and the angular velocity); zero elsewhere. This equals
+    Pinocchio's ``LOCAL_WORLD_ALIGNED`` link Jacobian shifted to the point,
+    ``J_link,lin - [R x]_x J_link,ang`` (tested to round-off).
 
     Args:
-        J: (n, 6, nv) joint Jacobians ``data.J`` (world axes at the origin) of n configurations.
-        p: (n, P, 3) link origin of each point, world, m.
+        J: (F, 6, nv) joint Jacobians ``data.J`` of each frame's configuration.
+        links: (F, n, 12) placements (``R`` column-major, then ``t``) from :func:`.se3_table.joint_table`.
+        point_link: (P,) row of ``links`` of each point's link.
+        point_local: (P, 3) each point in its link frame, m.
         support: (P, nv) the columns of each point's link chain.
-
-    Returns:
-        (n, P, 6, nv).
+        frames: Frame indices to compute.
+        J_out: (F, P, 3, nv) written on ``frames``.
+        p_out: (F, P, 3) written on ``frames``, m.
     """
-    n, _, nv = J.shape
-    P = p.shape[1]
-    out = np.zeros((n, P, 6, nv))
-    for b in range(n):
+    nv = J.shape[2]
+    P = point_link.shape[0]
+    for b in frames:
         for k in range(P):
-            p0, p1, p2 = p[b, k, 0], p[b, k, 1], p[b, k, 2]
+            row = links[b, point_link[k]]
+            x0, x1, x2 = point_local[k, 0], point_local[k, 1], point_local[k, 2]
+            p0 = row[0] * x0 + row[3] * x1 + row[6] * x2 + row[9]
+            p1 = row[1] * x0 + row[4] * x1 + row[7] * x2 + row[10]
+            p2 = row[2] * x0 + row[5] * x1 + row[8] * x2 + row[11]
+            p_out[b, k, 0], p_out[b, k, 1], p_out[b, k, 2] = p0, p1, p2
             for c in range(nv):
                 if not support[k, c]:
+                    J_out[b, k, 0, c] = 0.0
+                    J_out[b, k, 1, c] = 0.0
+                    J_out[b, k, 2, c] = 0.0
                     continue
                 w0, w1, w2 = J[b, 3, c], J[b, 4, c], J[b, 5, c]
-                out[b, k, 0, c] = J[b, 0, c] - (p1 * w2 - p2 * w1)
-                out[b, k, 1, c] = J[b, 1, c] - (p2 * w0 - p0 * w2)
-                out[b, k, 2, c] = J[b, 2, c] - (p0 * w1 - p1 * w0)
-                out[b, k, 3, c] = w0
-                out[b, k, 4, c] = w1
-                out[b, k, 5, c] = w2
-    return out
+                J_out[b, k, 0, c] = J[b, 0, c] - (p1 * w2 - p2 * w1)
+                J_out[b, k, 1, c] = J[b, 1, c] - (p2 * w0 - p0 * w2)
+                J_out[b, k, 2, c] = J[b, 2, c] - (p0 * w1 - p1 * w0)
 
 
 @njit(cache=True, nogil=True)

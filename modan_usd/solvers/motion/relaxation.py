@@ -19,13 +19,14 @@ from modan_usd.solvers.motion.contacts import (
 )
 from modan_usd.solvers.motion.correction import acceleration_correction
 from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
+from modan_usd.solvers.motion.friction import edge_columns
 from modan_usd.solvers.motion.integration import HeldIntegrator
 from modan_usd.solvers.motion.joint_ranges import clamp_to_ranges
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
-from modan_usd.solvers.motion.packing import packed_order, take
+from modan_usd.solvers.motion.packing import packed_order
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
 from modan_usd.solvers.motion.root_step import absorbed_inverse, root_sensitivity, root_step, torque_sensitivity
@@ -55,7 +56,8 @@ def com_shift(rho: np.ndarray) -> np.ndarray:
     A move ``u_lin`` of the point at ``rho`` (F, 3, world) from the root origin and a turn ``u_ang`` about
     it move the origin by ``u_lin + rho x u_ang`` and turn it the same.
     """
-    S = np.tile(np.eye(6), (rho.shape[0], 1, 1))
+    S = np.zeros((rho.shape[0], 6, 6))
+    S[:, np.arange(6), np.arange(6)] = 1.0
     S[:, 0, 4], S[:, 0, 5] = -rho[:, 2], rho[:, 1]
     S[:, 1, 3], S[:, 1, 5] = rho[:, 2], -rho[:, 0]
     S[:, 2, 3], S[:, 2, 4] = -rho[:, 1], rho[:, 0]
@@ -132,6 +134,7 @@ class Relaxation:
         self.root = slice(layout.root_v, layout.root_v + 6) if layout.has_free_root else slice(0, 0)
         self.joints = np.ones(kin.nv, dtype=bool)
         self.joints[self.root] = False
+        self.joint_v = np.flatnonzero(self.joints)
         self.Q = self.polish(Q)
         self.slot = 0
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
@@ -183,12 +186,15 @@ class Relaxation:
             order, keep = packed_order(saturated[frames])
             width = order.shape[1]
             scale = opt.excess_weight / self.ell
-            T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, dist.joint_columns(frames),
-                                     dist.root_columns[frames], dist.free_sets[frames], w, reg, inner=inner[frames])
+            rows = self.joint_v[order]  # each packed row's velocity index: only those rows are computed
+            J_rows = np.take_along_axis(dist.Jc[frames], rows[:, None, None, :], axis=3)
+            T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
+                                     dist.root_columns[frames], dist.free_sets[frames], w, reg, inner=inner[frames],
+                                     rows=rows)
             T = np.zeros((F, width, 6))
             x = np.zeros((F, width))
-            T[frames] = (take(T_f, order) * (keep[..., None] * scale)) @ AdT[frames]
-            x[frames] = take(ev.torque_excess[frames][:, self.joints], order) * keep * scale
+            T[frames] = (T_f * (keep[..., None] * scale)) @ AdT[frames]
+            x[frames] = np.take_along_axis(ev.torque_excess[frames], rows, axis=1) * keep * scale
             rows_G.append(T)
             rows_r.append(x)
         gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 3e-3)

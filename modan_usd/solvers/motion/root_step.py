@@ -118,7 +118,7 @@ def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.n
 
 def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, root_columns: np.ndarray,
                        free_sets: np.ndarray, weights: np.ndarray, regularization: float, *,
-                       inner: np.ndarray | None = None) -> np.ndarray:
+                       inner: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
     """How the joint torques change with a rigid change of the root acceleration, contact forces adapting.
 
     ``d tau = (S M_{:,r} - B_j B~^T (B~ B~^T + lambda^2 I)^-1 W M_rr) da_r`` with ``B~ = W B_r`` the
@@ -134,18 +134,24 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
         weights: (6,) root row weights ``W``.
         regularization: ``lambda``.
         inner: (F, 6, 6) :func:`absorbed_inverse` of the same, if already computed.
+        rows: (F, W) velocity indices of the joints whose rows are wanted (``joint_columns`` then holds
+            those rows, (F, W, m)); default every joint's.
 
     Returns:
-        (F, nj, 6) in the root frame.
+        (F, nj, 6) (or (F, W, 6)) in the root frame.
     """
     r = slice(root_v, root_v + 6)
-    joints = np.ones(M.shape[1], dtype=bool)
-    joints[r] = False
+    if rows is None:
+        joints = np.ones(M.shape[1], dtype=bool)
+        joints[r] = False
+        M_jr = M[:, joints][:, :, r]
+    else:
+        M_jr = np.take_along_axis(M[:, :, r], rows[..., None], axis=1)
     Bt = weights[None, :, None] * root_columns * free_sets[:, None, :]
     Bj = joint_columns * free_sets[:, None, :]
     if inner is None:
         inner = absorbed_inverse(root_columns, free_sets, weights, regularization)
-    return M[:, joints][:, :, r] - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M[:, r, r])
+    return M_jr - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M[:, r, r])
 
 
 def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proximity: np.ndarray | None = None,

@@ -17,8 +17,8 @@ Rows (``name``):
   and projected update, and the re-evaluation the line search needs), always
   from the same starting state (the trial slot of the sweep's reuse of unchanged frames, see
   :meth:`DynamicsWorkspace.sweep`, is emptied before each, so that only what a real pass can reuse,
-  the frames the step leaves unchanged, is reused; the start's ``M^-1``, computed on demand, is dropped
-  on its free frames, as a pass computes it for the frames the previous step moved); ``ratio`` is its
+  the frames the step leaves unchanged, is reused; the start's factorization of ``M``, computed on demand,
+  is dropped on its free frames, as a pass computes it for the frames the previous step moved); ``ratio`` is its
   median over the bare median;
 * ``modan-optimize30``: :func:`optimize_motion` from the interpolated motion
   to convergence (default options), with ``iterations`` and ``status``.
@@ -78,7 +78,7 @@ def _pass_and_bare(kin, motion: Motion, repeats: int) -> tuple[list[float], list
         def one_pass() -> None:
             run.Q, run.ev, run.phi, run.slot = start
             # the trial slot would still hold this very trial's frames from the last repetition, and the
-            # start's M^-1 (computed on demand by the first pass) is a pass's own work on the frames it moved
+            # start's factors of M (computed on demand by the first pass) are a pass's own work on the frames it moved
             run.evaluator.workspace.forget(1 - run.slot)
             run.evaluator.workspace.forget_inverse(run.slot, run.free)
             run.iterate(1, 0.0)

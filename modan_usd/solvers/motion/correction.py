@@ -22,13 +22,20 @@ Two readings of "forward dynamics of the feasible forces":
   root, joints untouched), which keeps the animator's joint motion and makes
   the pass far better conditioned than full forward dynamics, where a light
   pelvis or toe answers a small force with a huge acceleration.
+
+  Without ``M^-1``: with ``F = diag(force rows)``, ``C = [F M; J_p]`` gives
+  ``Y = [F, M^-1 J_p^T]`` and ``C Y = [[F M F, F J_p^T], [J_p F, Z Z^T]]``,
+  ``Z = J_p U^-T D^-1/2`` from the factors ``M = U D U^T`` (:mod:`.inertia_factor`),
+  so ``da = F mu_C + U^-T D^-1/2 Z^T mu_p``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from modan_usd.errors import InputError
+from modan_usd.solvers.motion.inertia_factor import InertiaFactor
 from modan_usd.solvers.motion.packing import packed_order, take
 from modan_usd.solvers.motion.projection import ConstraintRows, inertia_projection
 from modan_usd.solvers.motion.spd_kernels import spd_solve
@@ -44,14 +51,59 @@ def _regularized_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray:
     return spd_solve(G, r)
 
 
-def acceleration_correction(delta: np.ndarray, M: np.ndarray | None, Minv: np.ndarray, force_rows: np.ndarray,
-                            planted: ConstraintRows, mode: str = "hybrid") -> np.ndarray:
+@njit(cache=True, nogil=True)
+def _packed_system(M: np.ndarray, Jp: np.ndarray, ZZ: np.ndarray, fr: np.ndarray, order: np.ndarray,
+                   out: np.ndarray) -> None:
+    """``out[t] = (C Y)[order[t]][:, order[t]]`` from the blocks ``[[F M F, F J_p^T], [J_p F, Z Z^T]]``.
+
+    Args:
+        M: (T, nv, nv) inertia of each entry's frame.
+        Jp: (T, R, nv) planted rows.
+        ZZ: (T, R, R) ``J_p M^-1 J_p^T``.
+        fr: (T, nv) force rows (``F``).
+        order: (T, W) packed indices into ``nv + R`` (coordinates, then planted rows).
+        out: (T, W, W) written.
+    """
+    nv = M.shape[1]
+    for t in range(order.shape[0]):
+        for a in range(order.shape[1]):
+            i = order[t, a]
+            for b in range(order.shape[1]):
+                j = order[t, b]
+                if i < nv and j < nv:
+                    v = M[t, i, j] if fr[t, i] and fr[t, j] else 0.0
+                elif i < nv:
+                    v = Jp[t, j - nv, i] if fr[t, i] else 0.0
+                elif j < nv:
+                    v = Jp[t, i - nv, j] if fr[t, j] else 0.0
+                else:
+                    v = ZZ[t, i - nv, j - nv]
+                out[t, a, b] = v
+
+
+def _hybrid_factored(delta: np.ndarray, M: np.ndarray, factor: InertiaFactor, fr: np.ndarray, Jp: np.ndarray,
+                     todo: np.ndarray) -> np.ndarray:
+    """The hybrid correction of the frames ``todo`` from the factors of ``M`` (no inverse, see the module)."""
+    nv, R = delta.shape[1], Jp.shape[1]
+    used = np.concatenate([fr, np.any(Jp != 0.0, axis=2)], axis=1)
+    order, _ = packed_order(used)
+    Z = factor.half_solve_rows(Jp, todo)
+    K = np.empty(order.shape + order.shape[1:])
+    _packed_system(np.ascontiguousarray(M[todo]), Jp, Z @ Z.transpose(0, 2, 1), fr, order, K)
+    r = np.concatenate([-delta[todo] * fr, np.zeros((todo.size, R))], axis=1)
+    mu = np.zeros((todo.size, nv + R))
+    np.put_along_axis(mu, order, _regularized_solve(K, take(r, order)), axis=1)
+    return mu[:, :nv] * fr + factor.back_solve_rows((mu[:, None, nv:] @ Z)[:, 0], todo)
+
+
+def acceleration_correction(delta: np.ndarray, M: np.ndarray | None, Minv: np.ndarray | InertiaFactor,
+                            force_rows: np.ndarray, planted: ConstraintRows, mode: str = "hybrid") -> np.ndarray:
     """The unrelaxed acceleration correction ``da*`` of every frame.
 
     Args:
         delta: (F, nv) unexplained generalized force ``Delta``.
         M: (F, nv, nv) joint-space inertia (needed by ``hybrid``).
-        Minv: (F, nv, nv) its inverse.
+        Minv: (F, nv, nv) its inverse, or its factors (:class:`.InertiaFactor`).
         force_rows: (F, nv) True for coordinates whose force is given (root, saturated joints).
         planted: Rows of the planted contact points (their errors are ignored).
         mode: ``"hybrid"`` or ``"forward"``.
@@ -62,8 +114,9 @@ def acceleration_correction(delta: np.ndarray, M: np.ndarray | None, Minv: np.nd
     if mode not in DYNAMICS_MODES:
         raise InputError(f"dynamics mode '{mode}' does not exist; modes are: {', '.join(DYNAMICS_MODES)}")
     F, nv = delta.shape
+    factored = isinstance(Minv, InertiaFactor)
     if mode == "forward":
-        da = -(Minv @ delta[..., None])[..., 0]
+        da = -(Minv.solve_rows(delta[:, None], np.arange(F))[:, 0] if factored else (Minv @ delta[..., None])[..., 0])
         return inertia_projection(da, Minv, planted, use_error=False)
     da = np.zeros((F, nv))
     todo = np.flatnonzero(force_rows.any(axis=1))
@@ -74,6 +127,9 @@ def acceleration_correction(delta: np.ndarray, M: np.ndarray | None, Minv: np.nd
     if R:
         Jp[planted.frames] = planted.J
     Jp, fr = Jp[todo], force_rows[todo]
+    if factored:
+        da[todo] = _hybrid_factored(delta, M, Minv, fr, Jp, todo)
+        return da
     C = np.concatenate([M[todo] * fr[..., None], Jp], axis=1)
     r = np.concatenate([-delta[todo] * fr, np.zeros((todo.size, R))], axis=1)
     used = np.concatenate([fr, np.any(Jp != 0.0, axis=2)], axis=1)

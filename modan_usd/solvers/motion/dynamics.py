@@ -5,9 +5,11 @@ the Pinocchio calls and copies into stacked arrays):
 
 * ``g_i = RNEA(q_i, v_i, a_i) = M(q_i) a_i + b(q_i, v_i)``;
 * ``M(q_i)`` (CRBA, world convention: it also fills the joint placements and
-  Jacobians), and on demand ``M(q_i)^-1`` (``computeMinverse``), for forward
-  dynamics as ``a = M^-1 (tau - b)`` (the same accelerations as ABA) and the
-  inertia-weighted corrections: only the motions a pass accepts need it;
+  Jacobians), and on demand its tree-sparse factorization ``M = U D U^T``
+  (:mod:`.inertia_factor`, Pinocchio's ``cholesky.decompose``) for the
+  inertia-weighted corrections and forward dynamics (``a = M^-1 (tau - b)``,
+  the same accelerations as ABA): only the motions a pass accepts need it
+  (``M^-1`` itself, ``computeMinverse``, stays available on demand);
 * the positions and Jacobians (world axes) of the contact points, from the
   joint Jacobians and placements in one compiled pass, the root placement
   and the centre of mass.
@@ -34,6 +36,7 @@ import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
+from modan_usd.solvers.motion.inertia_factor import InertiaFactor, decompose, tree_structure
 from modan_usd.solvers.motion.rotations import skew
 from modan_usd.solvers.motion.sweep_kernels import contact_points, quaternion_matrices
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
@@ -52,6 +55,7 @@ class Sweep:
         p_root: (F, 3) root position, m.
         com: (F, 3) centre of mass, m.
         inverse: Computes ``M^-1`` on first use (see :attr:`Minv`), or None without inertia.
+        factorize: Computes the factors of ``M`` on first use (see :attr:`factor`), or None without inertia.
     """
 
     g: np.ndarray
@@ -62,6 +66,7 @@ class Sweep:
     p_root: np.ndarray
     com: np.ndarray
     inverse: Callable[[], np.ndarray] | None = field(default=None, repr=False)
+    factorize: Callable[[], InertiaFactor] | None = field(default=None, repr=False)
 
     @property
     def Minv(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
@@ -71,13 +76,21 @@ class Sweep:
         """
         return None if self.inverse is None else self.inverse()
 
+    @property
+    def factor(self) -> InertiaFactor | None:
+        """``M = U D U^T`` of every frame (:mod:`.inertia_factor`), computed when first asked for (None without M).
+
+        What the passes solve with instead of :attr:`Minv`; trial motions that are not accepted never need it.
+        """
+        return None if self.factorize is None else self.factorize()
+
 
 class _SlotBuffers:
     """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at.
 
     ``J_joints`` and ``P_joints`` hold each frame's joint Jacobians ``data.J`` (world axes at the origin)
     and joint placements (:func:`.joint_table` rows), from which the contact points' follow;
-    ``inverted`` marks the frames whose ``Minv`` is computed.
+    ``inverted`` marks the frames whose ``Minv`` is computed, ``factored`` those whose ``U, D`` are.
     """
 
     PER_Q = ("M", "J_points", "p_points", "R_root", "p_root", "com")  # what a frame's q alone gives
@@ -87,6 +100,8 @@ class _SlotBuffers:
         n = nv if inertia else 0
         self.M, self.Minv = np.empty((F, n, n)), np.empty((F, n, n))
         self.inverted = np.zeros(F, dtype=bool)
+        self.U, self.D = np.broadcast_to(np.eye(n), (F, n, n)).copy(), np.empty((F, n))
+        self.factored = np.zeros(F, dtype=bool)
         self.J_joints, self.P_joints = np.empty((F, 6, nv)), np.empty((F, nj, 12))
         self.J_points, self.p_points = np.empty((F, P, 3, nv)), np.empty((F, P, 3))
         self.R_root, self.p_root, self.com = np.empty((F, 3, 3)), np.empty((F, 3)), np.empty((F, 3))
@@ -128,6 +143,7 @@ class DynamicsWorkspace:
                     support[k, model.joints[s].idx_v:model.joints[s].idx_v + model.joints[s].nv] = True
         self._point_support = np.ascontiguousarray(support[self.point_link])
         self._slots: dict[tuple[int, int], _SlotBuffers] = {}
+        self._subtree, self._parents = tree_structure(model)
 
     def _buffers(self, slot: int, F: int) -> _SlotBuffers:
         # fresh (F, nv, nv) arrays cost page faults every call; reuse one set per slot
@@ -142,12 +158,14 @@ class DynamicsWorkspace:
             if slot is None or s == slot:
                 buffers.Q_rad.fill(np.nan)
                 buffers.inverted.fill(False)
+                buffers.factored.fill(False)
 
     def forget_inverse(self, slot: int, frames: np.ndarray) -> None:
-        """Drop the ``M^-1`` of some frames (mask) of a slot, so that its next use recomputes them."""
+        """Drop the ``M^-1`` and the factors of some frames (mask) of a slot, so that their next use recomputes them."""
         for (s, _), buffers in self._slots.items():
             if s == slot:
                 buffers.inverted[frames] = False
+                buffers.factored[frames] = False
 
     def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0) -> Sweep:
         """Run the per-frame Pinocchio calls.
@@ -199,6 +217,7 @@ class DynamicsWorkspace:
             self._keep_placements(buf, i)
         fresh = np.flatnonzero(~kept & ~copied)
         buf.inverted[fresh] = False
+        buf.factored[fresh] = False
         if fresh.size:
             self._fill_points(buf, Q, fresh)
             R, p = buf.R_root[fresh], buf.p_root[fresh]
@@ -210,9 +229,12 @@ class DynamicsWorkspace:
             have = pulled[other.inverted[pulled]]
             buf.Minv[have] = other.Minv[have]
             buf.inverted[pulled] = other.inverted[pulled]
+            have = pulled[other.factored[pulled]]
+            buf.U[have], buf.D[have] = other.U[have], other.D[have]
+            buf.factored[pulled] = other.factored[pulled]
         buf.Q_rad[~kept] = Q[~kept]
         return Sweep(g, M, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com,
-                     inverse=lambda: self._inverse(buf, Q))
+                     inverse=lambda: self._inverse(buf, Q), factorize=lambda: self._factor(buf, Q))
 
     def _keep_placements(self, buf: _SlotBuffers, i: int) -> None:
         """Store frame ``i``'s joint Jacobians and placements (or, off the joints, its link Jacobians)."""
@@ -249,6 +271,16 @@ class DynamicsWorkspace:
             buf.Minv[i] = pin.computeMinverse(model, data, Q[i])
         buf.inverted[:] = True
         return buf.Minv
+
+    def _factor(self, buf: _SlotBuffers, Q: np.ndarray) -> InertiaFactor:
+        """The factors of ``buf.M``, factoring the frames not yet factored (``buf`` must still hold ``Q``)."""
+        if not (Q == buf.Q_rad).all():
+            raise RuntimeError("this sweep's slot was swept again since: its factors are gone")
+        todo = np.flatnonzero(~buf.factored)
+        if todo.size:
+            decompose(buf.M, self._subtree, self._parents, todo, buf.U, buf.D)
+            buf.factored[:] = True
+        return InertiaFactor(buf.U, buf.D, self._subtree, self._parents)
 
     def _root_placements(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotation and position of the root joint frame, from ``q`` directly (free root) or FK."""

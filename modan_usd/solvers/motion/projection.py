@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from modan_usd.solvers.motion.contacts import ContactSchedule, runs
+from modan_usd.solvers.motion.inertia_factor import InertiaFactor
 from modan_usd.solvers.motion.spd_kernels import SPDFactors
 
 
@@ -152,35 +153,44 @@ def contact_rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray
 class Projector:
     """The step that makes ``J x = -error`` (or ``J x = 0``) with the smallest change in a metric ``W``.
 
-    Built once per set of rows and metric; :meth:`apply` is then a few products.
+    Built once per set of rows and metric; :meth:`apply` is then a few products. With the metric
+    ``M`` given by its factors ``M = U D U^T`` (:mod:`.inertia_factor`) no inverse is formed:
+    ``J M^-1 J^T = Z Z^T`` with the rows ``Z = J U^-T D^-1/2`` (as sparse as ``J``), and a step
+    ``M^-1 J^T mu = U^-T D^-1/2 Z^T mu`` is one sweep of one vector per frame.
     """
 
-    def __init__(self, rows: ConstraintRows, Winv: np.ndarray, locked: np.ndarray | None = None) -> None:
+    def __init__(self, rows: ConstraintRows, Winv: np.ndarray | InertiaFactor,
+                 locked: np.ndarray | None = None) -> None:
         """Factor the step.
 
         Args:
             rows: The constraint rows.
-            Winv: (F, nv, nv) inverse metric (e.g. ``M^-1``), or (F, nv) the diagonal of a diagonal one.
+            Winv: The inverse metric: the factors of ``M``, (F, nv, nv) a dense inverse (e.g. ``M^-1``),
+                or (F, nv) the diagonal of a diagonal one.
             locked: (F, nv) coordinates the step must not move (joints held at a range limit): the
                 metric becomes ``P W^-1 P`` with ``P`` the projection onto the others.
         """
-        self.rows = rows
+        self.rows, self.factor, self.keep = rows, None, None
         todo = rows.frames
         if todo.size == 0:
             return
         Jb = rows.J
         R = Jb.shape[1]
-        if Winv.ndim == 2:
-            self.Y = Winv[todo][:, :, None] * Jb.transpose(0, 2, 1)
+        keep = ~locked[todo] if locked is not None and locked[todo].any() else None
+        if isinstance(Winv, InertiaFactor):
+            self.factor, self.keep = Winv, keep
+            self.Z = Winv.half_solve_rows(Jb if keep is None else Jb * keep[:, None, :], todo)
+            S = self.Z @ self.Z.transpose(0, 2, 1)
         else:
-            self.Y = Winv[todo] @ Jb.transpose(0, 2, 1)
-        if locked is not None and locked[todo].any():
-            keep = ~locked[todo]
             if Winv.ndim == 2:
-                self.Y = self.Y * keep[..., None]
+                self.Y = Winv[todo][:, :, None] * Jb.transpose(0, 2, 1)
+                if keep is not None:
+                    self.Y = self.Y * keep[..., None]
+            elif keep is None:
+                self.Y = Winv[todo] @ Jb.transpose(0, 2, 1)
             else:
                 self.Y = (Winv[todo] * keep[:, None, :] * keep[:, :, None]) @ Jb.transpose(0, 2, 1)
-        S = Jb @ self.Y
+            S = Jb @ self.Y
         scale = np.einsum("fii->f", S) / R
         S[:, np.arange(R), np.arange(R)] += 1e-10 * scale[:, None] + 1e-12
         self.S = SPDFactors(S)
@@ -193,17 +203,22 @@ class Projector:
         rhs = -(self.rows.J @ x[todo][..., None])[..., 0]
         if use_error:
             rhs -= self.rows.error
-        x[todo] += (self.Y @ self.S.solve(rhs)[..., None])[..., 0]
+        mu = self.S.solve(rhs)
+        if self.factor is None:
+            x[todo] += (self.Y @ mu[..., None])[..., 0]
+            return x
+        step = self.factor.back_solve_rows((mu[:, None, :] @ self.Z)[:, 0], todo)
+        x[todo] += step if self.keep is None else step * self.keep
         return x
 
 
-def inertia_projection(x: np.ndarray, Winv: np.ndarray, rows: ConstraintRows, *,
+def inertia_projection(x: np.ndarray, Winv: np.ndarray | InertiaFactor, rows: ConstraintRows, *,
                        use_error: bool = True) -> np.ndarray:
     """Smallest change of ``x`` in a metric ``W`` that makes ``J x = -error`` (or ``J x = 0``).
 
     Args:
         x: (F, nv) tangent vectors (positions or accelerations), changed in place and returned.
-        Winv: (F, nv, nv) inverse metric (e.g. ``M^-1``), or (F, nv) the diagonal of a diagonal one.
+        Winv: The inverse metric, as :class:`Projector` takes it.
         rows: The constraint rows.
         use_error: Aim at ``-error`` (positions) or at zero (accelerations).
 

@@ -157,7 +157,7 @@ class Relaxation:
             rows = ev.force_rows if opt.dynamics == "forward" else saturated
             planted = contact_rows(sw.J_points, sw.p_points, self.targets, np.ones(F, dtype=bool), self.up,
                                    self.ground, self.on_ground, ground=False)
-            da = acceleration_correction(ev.delta, sw.M, sw.Minv, rows, planted, opt.dynamics)
+            da = acceleration_correction(ev.delta, sw.M, sw.factor, rows, planted, opt.dynamics)
             dx = self.integrator.solve(h * h * da, self.joint_weights)
         if self.layout.has_free_root:
             dx[:, self.root] = self._root_correction(ev, saturated[:, self.joints])
@@ -223,7 +223,7 @@ class Relaxation:
 
     def _projector(self, sw, locked: np.ndarray | None = None) -> Projector:
         rows = contact_rows(sw.J_points, sw.p_points, self.targets, self.free, self.up, self.ground, self.on_ground)
-        metric = sw.Minv if self.options.projection_stiffness is None \
+        metric = sw.factor if self.options.projection_stiffness is None \
             else 1.0 / (np.einsum("fii->fi", sw.M) + self.options.projection_stiffness)
         return Projector(rows, metric, locked)
 

@@ -1,0 +1,195 @@
+"""The joint-space inertia's tree-sparse factorization ``M = U D U^T`` (numba), used instead of ``M^-1``.
+
+Pinocchio numbers the velocity coordinates depth first: the coordinates a
+coordinate ``j`` supports (its subtree) are ``j .. j + n_j - 1``, ``n_j`` =
+``data.nvSubtree_fromRow[j]``, and ``M_ij = 0`` unless one of ``i, j`` is in
+the other's subtree. Pinocchio's ``cholesky.decompose`` writes ``M = U D U^T``
+with ``U`` unit upper triangular, ``U_ij != 0`` only for ``i`` an ancestor of
+``j`` (the sparsity of ``M``'s upper triangle: no fill-in), ``D`` diagonal; for
+``j`` from the last coordinate to the first, ``s(j) = j+1 .. j+n_j-1``:
+
+    D_j  = M_jj - sum_{k in s(j)} U_jk^2 D_k,
+    U_ij = (M_ij - sum_{k in s(j)} U_ik D_k U_jk) / D_j     for every ancestor i of j.
+
+Then ``M^-1 = U^-T D^-1 U^-1``: a solve is a backward sweep ``v_k -= U_{k,s(k)} v_s(k)``,
+the division by ``D`` and a forward sweep ``v_s(k) -= U_{k,s(k)}^T v_k``, each about
+``sum_j n_j`` multiply-adds (689 for the 54-DOF preset) against ``nv^2`` (2916) for one
+product with a dense ``M^-1``, whose computation (``computeMinverse``) costs about twice CRBA.
+The kernels do Pinocchio's arithmetic (``decompose``, ``solve``) batched over frames;
+the tests compare them with it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def decompose(M: np.ndarray, subtree: np.ndarray, parents: np.ndarray, frames: np.ndarray, U: np.ndarray,
+              D: np.ndarray) -> None:
+    """``M[f] = U[f] diag(D[f]) U[f]^T`` for ``f`` in ``frames`` (upper triangle of ``M`` read).
+
+    Args:
+        M: (F, nv, nv) joint-space inertia.
+        subtree: (nv,) ``n_j``, the size of each coordinate's subtree (itself included).
+        parents: (nv,) the parent coordinate of each (-1 for the first).
+        frames: Frame indices to factor.
+        U: (F, nv, nv) written on the ancestor entries ``U_ij`` (the rest is never touched: keep the
+            identity there).
+        D: (F, nv) written.
+    """
+    nv = M.shape[1]
+    dut = np.empty(nv)
+    for f in frames:
+        Mf, Uf, Df = M[f], U[f], D[f]
+        for j in range(nv - 1, -1, -1):
+            n = subtree[j] - 1
+            s = Mf[j, j]
+            for k in range(n):
+                dut[k] = Uf[j, j + 1 + k] * Df[j + 1 + k]
+                s -= Uf[j, j + 1 + k] * dut[k]
+            Df[j] = s
+            inv = 1.0 / s
+            i = parents[j]
+            while i >= 0:
+                t = Mf[i, j]
+                for k in range(n):
+                    t -= Uf[i, j + 1 + k] * dut[k]
+                Uf[i, j] = t * inv
+                i = parents[i]
+
+
+@njit(cache=True, nogil=True)
+def half_solve_rows(U: np.ndarray, D: np.ndarray, subtree: np.ndarray, parents: np.ndarray, frames: np.ndarray,
+                    B: np.ndarray, Z: np.ndarray) -> None:
+    """``Z[t, c] = D^-1/2 U^-1 B[t, c]`` for the factors of frame ``frames[t]``, so that ``B M^-1 B^T = Z Z^T``.
+
+    ``(U^-1 b)_k = b_k - sum_{m in s(k)} U_km (U^-1 b)_m`` is nonzero only on the ancestors of ``b``'s
+    nonzero entries (a contact row's: its link's chain), so each row is swept on that set alone.
+
+    Args:
+        U: (F, nv, nv) factors of :func:`decompose`.
+        D: (F, nv) diagonals.
+        subtree: (nv,) subtree sizes.
+        parents: (nv,) parent coordinates.
+        frames: (T,) the frame of each batch entry.
+        B: (T, C, nv) rows.
+        Z: (T, C, nv) written.
+    """
+    nv, C = U.shape[1], B.shape[1]
+    mark = np.zeros(nv, dtype=np.bool_)
+    support = np.empty(nv, dtype=np.int64)
+    for t in range(frames.size):
+        f = frames[t]
+        Uf, Df = U[f], D[f]
+        for c in range(C):
+            b, z = B[t, c], Z[t, c]
+            for k in range(nv - 1, -1, -1):  # the nonzero entries and their ancestors
+                mark[k] = b[k] != 0.0 or mark[k]
+                if mark[k] and parents[k] >= 0:
+                    mark[parents[k]] = True
+                z[k] = 0.0
+            n = 0
+            for k in range(nv):
+                if mark[k]:
+                    support[n] = k
+                    n += 1
+                mark[k] = False
+            for i in range(n - 1, -1, -1):
+                k = support[i]
+                s = b[k]
+                end = k + subtree[k]
+                j = i + 1
+                while j < n and support[j] < end:
+                    s -= Uf[k, support[j]] * z[support[j]]
+                    j += 1
+                z[k] = s
+            for i in range(n):
+                z[support[i]] /= np.sqrt(Df[support[i]])
+
+
+@njit(cache=True, nogil=True)
+def back_solve_rows(U: np.ndarray, D: np.ndarray, subtree: np.ndarray, frames: np.ndarray, Z: np.ndarray,
+                    X: np.ndarray) -> None:
+    """``X[t, c] = U^-T D^-1/2 Z[t, c]``: after :func:`half_solve_rows`, ``X = B M^-1``.
+
+    ``U^-T`` is the sweep ``x_s(k) -= U_{k,s(k)}^T x_k`` from the first coordinate on.
+
+    Args:
+        U: (F, nv, nv) factors of :func:`decompose`.
+        D: (F, nv) diagonals.
+        subtree: (nv,) subtree sizes.
+        frames: (T,) the frame of each batch entry.
+        Z: (T, C, nv) rows.
+        X: (T, C, nv) written (may be ``Z``).
+    """
+    nv, C = U.shape[1], Z.shape[1]
+    for t in range(frames.size):
+        f = frames[t]
+        Uf, Df = U[f], D[f]
+        for c in range(C):
+            x = X[t, c]
+            for k in range(nv):
+                x[k] = Z[t, c, k] / np.sqrt(Df[k])
+            for k in range(nv - 1):
+                xk = x[k]
+                if xk != 0.0:
+                    for m in range(k + 1, k + subtree[k]):
+                        x[m] -= Uf[k, m] * xk
+
+
+def tree_structure(model) -> tuple[np.ndarray, np.ndarray]:
+    """(nv,) subtree sizes and (nv,) parent coordinates of a Pinocchio model's velocity coordinates."""
+    subtree = np.zeros(model.nv, dtype=np.int64)
+    parents = np.full(model.nv, -1, dtype=np.int64)
+    for j in range(1, model.njoints):
+        joint = model.joints[j]
+        first, n = joint.idx_v, joint.nv
+        parent = int(model.parents[j])
+        above = model.joints[parent].idx_v + model.joints[parent].nv - 1 if parent > 0 else -1
+        for k in range(n):
+            parents[first + k] = above if k == 0 else first + k - 1
+    for j in range(model.nv - 1, -1, -1):  # depth first: a coordinate's subtree follows it
+        subtree[j] += 1
+        if parents[j] >= 0:
+            subtree[parents[j]] += subtree[j]
+    return subtree, parents
+
+
+@dataclass(frozen=True, eq=False)
+class InertiaFactor:
+    """The factors ``U, D`` of every frame of a sweep (views of its slot's buffers), for solves with ``M``.
+
+    Attributes:
+        U: (F, nv, nv) unit upper triangular factors.
+        D: (F, nv) diagonals.
+        subtree: (nv,) subtree sizes.
+        parents: (nv,) parent coordinates.
+    """
+
+    U: np.ndarray
+    D: np.ndarray
+    subtree: np.ndarray
+    parents: np.ndarray
+
+    def half_solve_rows(self, B: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """(T, C, nv) ``Z`` with ``B M^-1 B^T = Z Z^T`` (:func:`half_solve_rows`) for (T, C, nv) ``B``."""
+        B = np.ascontiguousarray(B, dtype=float)
+        Z = np.empty_like(B)
+        half_solve_rows(self.U, self.D, self.subtree, self.parents, np.ascontiguousarray(frames, dtype=np.int64), B, Z)
+        return Z
+
+    def back_solve_rows(self, Z: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """(T, C, nv) ``U^-T D^-1/2 Z`` per row (:func:`back_solve_rows`); (T, nv) ``Z`` gives (T, nv)."""
+        vector = Z.ndim == 2
+        Z = np.ascontiguousarray(Z[:, None] if vector else Z, dtype=float)
+        X = np.empty_like(Z)
+        back_solve_rows(self.U, self.D, self.subtree, np.ascontiguousarray(frames, dtype=np.int64), Z, X)
+        return X[:, 0] if vector else X
+
+    def solve_rows(self, B: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """(T, C, nv) ``B M^-1`` per frame (each row of ``B`` (T, C, nv) solved), ``frames`` (T,) their frames."""
+        return self.back_solve_rows(self.half_solve_rows(B, frames), frames)

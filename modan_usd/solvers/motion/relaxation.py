@@ -29,7 +29,8 @@ from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
-from modan_usd.solvers.motion.root_step import absorbed_inverse, root_sensitivity, root_step, torque_sensitivity
+from modan_usd.solvers.motion.root_normal import root_normal
+from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
 
 
 def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:
@@ -40,14 +41,6 @@ def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> 
     res = ev.root_residual
     return float(np.sum(res[:, :3] ** 2) + np.sum(res[:, 3:] ** 2) / length_scale_m ** 2
                  + np.sum(ev.torque_excess ** 2) * (excess_weight / length_scale_m) ** 2)
-
-
-def adjoint(R: np.ndarray) -> np.ndarray:
-    """(F, 6, 6) ``diag(R, R)``: root-frame 6-vectors to world axes."""
-    Ad = np.zeros((R.shape[0], 6, 6))
-    Ad[:, :3, :3] = R
-    Ad[:, 3:, 3:] = R
-    return Ad
 
 
 def com_shift(rho: np.ndarray) -> np.ndarray:
@@ -165,43 +158,36 @@ class Relaxation:
 
     def _root_correction(self, ev: Evaluation, saturated: np.ndarray) -> np.ndarray:
         opt, sw, dist, root = self.options, ev.sweep, ev.distribution, self.root
-        F, h, w = self.Q.shape[0], self.h, self.evaluator.weights
+        F, h = self.Q.shape[0], self.h
         reg = opt.distribution.regularization
-        Ad = adjoint(sw.R_root)
         # the step moves the point of the root frame at the centre of mass and turns the root about it
         # (the root's finite differences are taken there, see finite_differences.root_at_com): the root
         # origin's change is ``S u``, ``S = [[I, [rho]x], [0, I]]``, ``rho`` the CoM seen from the origin
-        S = com_shift((sw.com - sw.p_root) * self.evaluator.flight[:, None])
-        AdT = Ad.transpose(0, 2, 1) @ S
-        M_rr = sw.M[:, root, root]
-        WM = Ad @ (w[:, None] * M_rr) @ AdT
-        inner = absorbed_inverse(dist.root_columns, dist.free_sets, w, reg)
-        G = Ad @ root_sensitivity(M_rr, dist.root_columns, dist.free_sets, w, reg, inner=inner) @ AdT
-        r_world = (Ad @ (ev.delta[:, root] * w)[..., None])[..., 0]
-        rows_G = [G, np.sqrt(opt.stance_damping) * self.in_contact[:, None, None] * WM]
-        rows_r = [r_world, np.zeros((F, 6))]
+        rho = (sw.com - sw.p_root) * self.evaluator.flight[:, None]
+        gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 3e-3)
+        H, P, inner, A = (np.empty((F, 6, 6)) for _ in range(4))
+        g = np.empty((F, 6))
+        root_normal(sw.R_root, rho, np.ascontiguousarray(sw.M[:, root, root]), dist.root_columns,
+                    np.ascontiguousarray(dist.free_sets), self.evaluator.weights, reg,
+                    np.ascontiguousarray(ev.delta[:, root]), opt.stance_damping * self.in_contact, gamma, h,
+                    H, g, P, inner, A)
         frames = np.flatnonzero(saturated.any(axis=1))
         if frames.size:
             # torque-excess rows of the saturated joints, compressed to the most any frame has
             order, keep = packed_order(saturated[frames])
-            width = order.shape[1]
             scale = opt.excess_weight / self.ell
             rows = self.joint_v[order]  # each packed row's velocity index: only those rows are computed
             J_rows = np.take_along_axis(dist.Jc[frames], rows[:, None, None, :], axis=3)
             T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
-                                     dist.root_columns[frames], dist.free_sets[frames], w, reg, inner=inner[frames],
-                                     rows=rows)
-            T = np.zeros((F, width, 6))
-            x = np.zeros((F, width))
-            T[frames] = (T_f * (keep[..., None] * scale)) @ AdT[frames]
-            x[frames] = np.take_along_axis(ev.torque_excess[frames], rows, axis=1) * keep * scale
-            rows_G.append(T)
-            rows_r.append(x)
-        gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 3e-3)
-        proximity = np.sqrt(gamma) / (h * h) * WM
-        u = root_step(np.concatenate(rows_G, axis=1), np.concatenate(rows_r, axis=1), self.held, h,
-                      proximity=proximity)
-        return (S @ u[..., None])[..., 0]
+                                     dist.root_columns[frames], dist.free_sets[frames], self.evaluator.weights, reg,
+                                     inner=inner[frames], rows=rows)
+            T = (T_f * (keep[..., None] * scale)) @ A[frames]
+            x = np.take_along_axis(ev.torque_excess[frames], rows, axis=1) * keep * scale
+            Tt = T.transpose(0, 2, 1)
+            H[frames] += Tt @ T / h ** 4
+            g[frames] += (Tt @ x[..., None])[..., 0] / h ** 2
+        u = root_step_normal(H, g, self.held, proximity=P)
+        return (com_shift(rho) @ u[..., None])[..., 0]
 
     # ----------------------------------------------------------------- applying a step
 

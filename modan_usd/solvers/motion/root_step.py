@@ -170,10 +170,27 @@ def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proxi
     Returns:
         (F, 6) root changes (linear m, angular rad), world axes; zero on held frames.
     """
-    F = r.shape[0]
     Gt = G.transpose(0, 2, 1)
-    H = Gt @ G / h ** 4
-    g = (Gt @ r[..., None])[..., 0] / h ** 2
+    return root_step_normal(Gt @ G / h ** 4, (Gt @ r[..., None])[..., 0] / h ** 2, held,
+                            proximity=None if proximity is None else proximity.transpose(0, 2, 1) @ proximity,
+                            smallest=smallest)
+
+
+def root_step_normal(H: np.ndarray, g: np.ndarray, held: np.ndarray, *, proximity: np.ndarray | None = None,
+                     smallest: float = 1e-9) -> np.ndarray:
+    """:func:`root_step` from each frame's normal blocks ``H_i = G_i^T G_i / h^4``, ``g_i = G_i^T r_i / h^2``.
+
+    Args:
+        H: (F, 6, 6) per-frame normal matrices (symmetric).
+        g: (F, 6) per-frame gradients.
+        held: (F,) frames whose root stays fixed.
+        proximity: (F, 6, 6) optional ``N_i^T N_i``.
+        smallest: ``mu`` relative to the largest diagonal entry of the normal matrix.
+
+    Returns:
+        (F, 6) root changes, world axes; zero on held frames.
+    """
+    F = g.shape[0]
     # rows 0 and 1 share the stencil centred on frame 1, rows F-2 and F-1 the one on F-2
     Hc, gc = H[1:-1].copy(), g[1:-1].copy()
     Hc[0] += H[0]
@@ -183,7 +200,7 @@ def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proxi
     blocks = np.zeros((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
     rhs = np.zeros((F, 6))
     if proximity is not None:
-        blocks[0] += proximity.transpose(0, 2, 1) @ proximity
+        blocks[0] += proximity
     _stencil_blocks(Hc, gc, STENCIL, blocks, rhs)
     held = np.asarray(held, dtype=bool)
     free = np.flatnonzero(~held)

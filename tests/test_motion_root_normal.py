@@ -1,0 +1,52 @@
+"""The root step's compiled normal blocks against the rows they stand for (NumPy), and the step from them."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from modan_usd.solvers.motion.relaxation import com_shift
+from modan_usd.solvers.motion.root_normal import root_normal
+from modan_usd.solvers.motion.root_step import absorbed_inverse, root_sensitivity, root_step, root_step_normal
+
+
+def _problem(F: int = 7, m: int = 16, seed: int = 3):
+    rng = np.random.default_rng(seed)
+    R = Rotation.random(F, random_state=seed).as_matrix()
+    rho = rng.normal(scale=0.2, size=(F, 3))
+    X = rng.normal(size=(F, 6, 6))
+    M_rr = X @ X.transpose(0, 2, 1) + 6 * np.eye(6)
+    columns = rng.normal(size=(F, 6, m))
+    free = rng.random((F, m)) < 0.5
+    free[0] = False  # a flight frame: nothing absorbs
+    w = np.array([1.0, 1.0, 1.0, 2.0, 2.0, 2.0])
+    delta = rng.normal(size=(F, 6))
+    damping = np.where(free.any(axis=1), 0.3, 0.0)
+    return R, rho, M_rr, columns, free, w, 0.05, delta, damping
+
+
+def test_root_normal_blocks_are_those_of_the_rows():
+    R, rho, M_rr, columns, free, w, reg, delta, damping = _problem()
+    F, h, gamma = R.shape[0], 1 / 30, 1e-4
+    H, P, inner, A = (np.empty((F, 6, 6)) for _ in range(4))
+    g = np.empty((F, 6))
+    root_normal(R, rho, M_rr, columns, free, w, reg, delta, damping, gamma, h, H, g, P, inner, A)
+    Ad = np.zeros((F, 6, 6))
+    Ad[:, :3, :3] = Ad[:, 3:, 3:] = R
+    AdT = Ad.transpose(0, 2, 1) @ com_shift(rho)
+    WM = Ad @ (w[:, None] * M_rr) @ AdT
+    G = Ad @ root_sensitivity(M_rr, columns, free, w, reg) @ AdT
+    rows = np.concatenate([G, np.sqrt(damping)[:, None, None] * WM], axis=1)
+    r = np.concatenate([(Ad @ (delta * w)[..., None])[..., 0], np.zeros((F, 6))], axis=1)
+    N = np.sqrt(gamma) / h ** 2 * WM
+    np.testing.assert_allclose(A, AdT, atol=1e-15)
+    np.testing.assert_allclose(inner, absorbed_inverse(columns, free, w, reg), rtol=1e-10, atol=1e-12)
+    scale = np.abs(H).max()
+    np.testing.assert_allclose(H, rows.transpose(0, 2, 1) @ rows / h ** 4, rtol=1e-10, atol=1e-12 * scale)
+    np.testing.assert_allclose(g, (rows.transpose(0, 2, 1) @ r[..., None])[..., 0] / h ** 2, rtol=1e-10,
+                               atol=1e-12 * np.abs(g).max())
+    np.testing.assert_allclose(P, N.transpose(0, 2, 1) @ N, rtol=1e-10, atol=1e-12 * np.abs(P).max())
+    held = np.zeros(F, dtype=bool)
+    held[[0, -1]] = True
+    np.testing.assert_allclose(root_step_normal(H, g, held, proximity=P), root_step(rows, r, held, h, proximity=N),
+                               rtol=1e-8, atol=1e-14)

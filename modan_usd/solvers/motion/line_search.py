@@ -65,6 +65,13 @@ class Segments:
         """(F,) each frame's segment factor (0 on held frames)."""
         return np.where(self.index >= 0, factors[np.maximum(self.index, 0)], 0.0)
 
+    def largest(self, x: np.ndarray) -> np.ndarray:
+        """(S,) the largest of the (F,) values ``x`` over each segment's frames (its run, not its window)."""
+        out = np.zeros(self.count)
+        inside = self.index >= 0
+        np.maximum.at(out, self.index[inside], x[inside])
+        return out
+
 
 def segments(free: np.ndarray, in_contact: np.ndarray) -> Segments:
     """Split the free frames at held frames and where the contact state changes.
@@ -102,13 +109,18 @@ class Backtracking:
     The candidates are ``(1, 1), (1, 0), (1/2, 1/2), (1/2, 0), ...`` down to ``2^-n``, then ``(0, 0)``
     (the segment keeps its frames): the joints' part of a step (the torque-limit correction of
     :mod:`.correction`) is computed with the root's held fixed and can undo the root's gain, so a
-    segment first drops it before halving.
+    segment first drops it before halving. A segment whose joints' part is negligible (``minor``)
+    skips the ``(a, 0)`` candidates: each would cost an evaluation of nearly the trial just rejected.
     """
 
-    def __init__(self, count: int, halvings: int) -> None:
-        """Start every one of ``count`` segments at its first candidate; ``halvings`` is ``n``."""
+    def __init__(self, count: int, halvings: int, *, minor: np.ndarray | None = None) -> None:
+        """Start every one of ``count`` segments at its first candidate; ``halvings`` is ``n``.
+
+        ``minor`` (S,) marks the segments that skip the ``(a, 0)`` candidates (default none).
+        """
         self.candidates = _candidates(halvings)
         self.at = np.zeros(count, dtype=int)
+        self.skip = np.zeros(count, dtype=bool) if minor is None else np.asarray(minor, dtype=bool)
         self.decided = np.zeros(count, dtype=bool)
 
     @property
@@ -124,7 +136,7 @@ class Backtracking:
         forward, so the search ends.
         """
         worse = ~ok & ~self.dropped
-        self.at[worse] += 1
+        self.at[worse] += np.where(self.skip[worse] & (self.at[worse] % 2 == 0), 2, 1)  # (a, a) -> (a / 2, a / 2)
         self.decided = ok | self.dropped
 
     @property

@@ -32,6 +32,8 @@ from modan_usd.solvers.motion.report import IterationRecord
 from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
 
+MINOR_JOINT_SHARE = 0.01  # largest joint change over largest root change below which a segment skips (a, 0)
+
 
 def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:
     """What the line search decreases: ``sum_i |F_i|^2 + |T_i / l|^2 + |w x_i / l|^2`` over frames, N^2.
@@ -233,13 +235,15 @@ class Relaxation:
             return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
         # every segment of free frames backtracks on its own window of the merit (see :mod:`.line_search`)
         seg = self.segments
-        search = Backtracking(seg.count, opt.line_search_steps)
         base = self.k * dx_full
         parts = (~self.joints, self.joints)
-        caps = []
+        caps, sizes = [], []
         for part in parts:
             biggest = float(np.abs(base[:, part]).max(initial=0.0))
             caps.append(opt.max_step / biggest if biggest > opt.max_step else np.inf)
+            sizes.append(seg.largest(np.abs(base[:, part]).max(axis=1, initial=0.0)) * min(caps[-1], 1.0))
+        # a segment whose joints' part is at most 1 % of its root's does not try the step without it
+        search = Backtracking(seg.count, opt.line_search_steps, minor=sizes[1] <= MINOR_JOINT_SHARE * sizes[0])
         now = seg.windows(self._merits[1] if self._merits[0] is ev else frame_merits(ev, self.ell, opt.excess_weight))
         while True:
             factors = search.factors

@@ -37,7 +37,7 @@ import pinocchio as pin
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
 from modan_usd.solvers.motion.inertia_factor import InertiaFactor, decompose, tree_structure
-from modan_usd.solvers.motion.rotations import skew
+from modan_usd.solvers.motion.rotations import cross, skew
 from modan_usd.solvers.motion.sweep_kernels import contact_points, quaternion_matrices
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
@@ -322,4 +322,4 @@ def root_wrench_world(rows_local: np.ndarray, R_root: np.ndarray, p_root: np.nda
     """
     force = (R_root @ rows_local[:, :3, None])[..., 0]
     torque_root = (R_root @ rows_local[:, 3:6, None])[..., 0]
-    return np.concatenate([force, torque_root + np.cross(p_root - com, force)], axis=1)
+    return np.concatenate([force, torque_root + cross(p_root - com, force)], axis=1)

@@ -44,6 +44,7 @@ from scipy.spatial.transform import Rotation
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.errors import InputError
+from modan_usd.solvers.motion.rotations import cross
 
 
 def tangent_steps(kin: KinematicModel, Q: np.ndarray) -> np.ndarray:
@@ -133,10 +134,10 @@ def root_at_com(kin: KinematicModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray
     w_b, alpha_b = V[:, root_v + 3:root_v + 6], A[:, root_v + 3:root_v + 6]
     w = np.einsum("fij,fj->fi", R, w_b)
     alpha = np.einsum("fij,fj->fi", R, alpha_b)
-    v_p = v_x - np.cross(w, rho)
-    a_p = a_x - np.cross(alpha, rho) - np.cross(w, np.cross(w, rho))
+    v_p = v_x - cross(w, rho)
+    a_p = a_x - cross(alpha, rho) - cross(w, cross(w, rho))
     v_lin = np.einsum("fji,fj->fi", R, v_p)
-    a_lin = np.einsum("fji,fj->fi", R, a_p) - np.cross(w_b, v_lin)
+    a_lin = np.einsum("fji,fj->fi", R, a_p) - cross(w_b, v_lin)
     at = np.ones(F, dtype=bool) if frames is None else np.asarray(frames, dtype=bool)
     V[at, root_v:root_v + 3] = v_lin[at]
     A[at, root_v:root_v + 3] = a_lin[at]

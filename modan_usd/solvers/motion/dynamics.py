@@ -167,7 +167,8 @@ class DynamicsWorkspace:
                 buffers.inverted[frames] = False
                 buffers.factored[frames] = False
 
-    def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0) -> Sweep:
+    def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0,
+              g_from: tuple[np.ndarray, np.ndarray] | None = None) -> Sweep:
         """Run the per-frame Pinocchio calls.
 
         With ``inertia``, the configuration-only quantities (``M``, ``M^-1``, contact-point Jacobians
@@ -184,6 +185,8 @@ class DynamicsWorkspace:
             slot: Which of the workspace's reused buffers to fill: with ``inertia``, every array of
                 the sweep but ``g`` is a view of them and stays valid until the next sweep into
                 the same slot (callers keep one evaluation per slot and never write into them).
+            g_from: ``(same (F,), g (F, nv))``: frames whose ``q, v, a`` equal those ``g`` was computed at
+                (RNEA's only inputs), which take their ``g`` from there instead of calling RNEA.
 
         Returns:
             The stacked quantities.
@@ -206,9 +209,13 @@ class DynamicsWorkspace:
         other = self._slots.get((1 - slot, F))
         copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
         world = pin.Convention.WORLD
-        for i, (keep, copy) in enumerate(zip(kept.tolist(), copied.tolist(), strict=True)):
+        same = np.zeros(F, dtype=bool) if g_from is None else g_from[0]
+        for i, (keep, copy, done) in enumerate(zip(kept.tolist(), copied.tolist(), same.tolist(), strict=True)):
             q = Q[i]
-            g[i] = pin.rnea(model, data, q, V[i], A[i])
+            if done:
+                g[i] = g_from[1][i]
+            else:
+                g[i] = pin.rnea(model, data, q, V[i], A[i])
             if keep or copy:
                 continue
             # crba in world convention also computes the joint placements and Jacobians

@@ -98,22 +98,35 @@ class Evaluator:
         self.flight = air & np.concatenate([[True], air[:-1]]) & np.concatenate([air[1:], [True]])
         self._free = None
 
-    def evaluate(self, Q: np.ndarray, fps: float, *, inertia: bool = True, slot: int = 0) -> Evaluation:
+    def evaluate(self, Q: np.ndarray, fps: float, *, inertia: bool = True, slot: int = 0,
+                 like: tuple[Evaluation, np.ndarray] | None = None) -> Evaluation:
         """Evaluate one motion.
 
         Args:
             Q: (F, nq) configurations.
             fps: Frames per second, 1/s.
-            inertia: Also compute ``M`` and ``M^-1`` per frame (needed for forward dynamics).
+            inertia: Also compute ``M`` (and on demand its factors) per frame (needed for forward dynamics).
             slot: Inertia buffer slot (see :meth:`DynamicsWorkspace.sweep`).
+            like: ``(evaluation, Q)`` of the motion this evaluator evaluated last, into the same slot: a
+                frame whose ``q, v, a`` equal its own there keeps its RNEA and its contact distribution
+                (each depends on those alone, and its warm start is that distribution's active set), so
+                only the other frames are computed (a line-search retry that changes a few segments).
 
         Returns:
             The evaluation.
         """
         V, A = motion_derivatives(self.kin, Q, fps, self.layout.root_q, self.layout.root_v, self.flight)
-        sweep = self.workspace.sweep(Q, V, A, inertia=inertia, slot=slot)
-        dist = distribute(sweep.g, sweep.J_points, self.schedule.active, self.edge_dirs, self.layout.root_v,
-                          self.settings, self.layout.torque_limit_nm, self._free)
+        same = None
+        if like is not None and inertia:
+            prev, Q_prev = like
+            same = ~(np.any(Q != Q_prev, axis=1) | np.any(V != prev.V, axis=1) | np.any(A != prev.A, axis=1))
+        sweep = self.workspace.sweep(Q, V, A, inertia=inertia, slot=slot,
+                                     g_from=None if same is None else (same, prev.sweep.g))
+        if same is None or not same.any():
+            dist = distribute(sweep.g, sweep.J_points, self.schedule.active, self.edge_dirs, self.layout.root_v,
+                              self.settings, self.layout.torque_limit_nm, self._free)
+        else:
+            dist = self._distribute_some(sweep, prev.distribution, np.flatnonzero(~same))
         self._free = dist.free_sets
         layout = self.layout
         tau_wanted = np.zeros_like(sweep.g)
@@ -133,3 +146,15 @@ class Evaluator:
         if layout.has_free_root:
             force_rows[:, layout.root_v:layout.root_v + 6] = True
         return Evaluation(V, A, sweep, dist, tau_wanted, tau, delta, residual, force_rows)
+
+    def _distribute_some(self, sweep: Sweep, prev: Distribution, frames: np.ndarray) -> Distribution:
+        """``prev`` with the distribution of ``frames`` computed again (warm-started from its active sets)."""
+        part = distribute(sweep.g[frames], sweep.J_points[frames], self.schedule.active[frames],
+                          self.edge_dirs[frames], self.layout.root_v, self.settings, self.layout.torque_limit_nm,
+                          prev.free_sets[frames])
+        merged = []
+        for name in ("forces_N", "generalized_N", "remainder", "free_sets", "root_columns"):
+            whole = getattr(prev, name).copy()
+            whole[frames] = getattr(part, name)
+            merged.append(whole)
+        return Distribution(*merged, sweep.J_points, prev.edge_dirs, prev.root_v, part.fallbacks)

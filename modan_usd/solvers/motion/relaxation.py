@@ -201,13 +201,24 @@ class Relaxation:
                 dx[:, s] = (R_root.transpose(0, 2, 1) @ dx[:, s, None])[..., 0]
         return dx
 
-    def _integrate(self, Q: np.ndarray, dx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``integrate(q_i, dx_i)`` on free frames, then the range clamp; also which coordinates it clamped."""
-        out = Q.copy()
+    def _integrate(self, Q: np.ndarray, dx: np.ndarray, *, only: np.ndarray | None = None,
+                   rest: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``integrate(q_i, dx_i)`` on free frames, then the range clamp; also which coordinates it clamped.
+
+        With ``only`` (F,) and ``rest = (Q_out, clamped)`` of an earlier call whose ``dx`` agreed outside
+        ``only``, only those frames are computed (each frame's result depends on its own ``q, dx`` alone).
+        """
+        frames = self.free if only is None else self.free & only
+        out = Q.copy() if rest is None else rest[0].copy()
         model = self.kin.model
-        for i in np.flatnonzero(self.free):
+        for i in np.flatnonzero(frames):
             out[i] = pin.integrate(model, Q[i], dx[i])
-        return clamp_to_ranges(self.layout, out, self.free, with_mask=True)
+        if rest is None:
+            return clamp_to_ranges(self.layout, out, frames, with_mask=True)
+        some = np.flatnonzero(frames)
+        clamped = rest[1].copy()
+        out[some], clamped[some] = clamp_to_ranges(self.layout, out[some], with_mask=True)
+        return out, clamped
 
     def _projector(self, sw, locked: np.ndarray | None = None) -> Projector:
         rows = contact_rows(sw.J_points, sw.p_points, self.targets, self.free, self.up, self.ground, self.on_ground)
@@ -245,17 +256,22 @@ class Relaxation:
         # a segment whose joints' part is at most 1 % of its root's does not try the step without it
         search = Backtracking(seg.count, opt.line_search_steps, minor=sizes[1] <= MINOR_JOINT_SHARE * sizes[0])
         now = seg.windows(self._merits[1] if self._merits[0] is ev else frame_merits(ev, self.ell, opt.excess_weight))
+        last = None  # (factors, Q, clamped, evaluation) of the last finite try: a retry redoes the segments that moved
         while True:
             factors = search.factors
             step = base.copy()
             for j, part in enumerate(parts):
                 step[:, part] *= np.minimum(seg.per_frame(factors[:, j]), caps[j])[:, None]
-            Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)))
+            moved = None if last is None else seg.per_frame(np.any(factors != last[0], axis=1) * 1.0) > 0.0
+            Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)),
+                                             only=moved, rest=None if last is None else last[1:3])
             # a dropped segment keeps its frames as they are (not even the projection's contact repair)
             still = seg.per_frame(search.dropped.astype(float)) > 0.0
             Q_try[still], clamped[still] = self.Q[still], self.locked[still]
             if np.all(np.isfinite(Q_try)):
-                ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot)
+                ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot,
+                                                 like=None if last is None else (last[3], last[1]))
+                last = (factors, Q_try, clamped, ev_try)
                 phi_try = merit(ev_try, self.ell, opt.excess_weight)
                 self._merits = (ev_try, frame_merits(ev_try, self.ell, opt.excess_weight))
                 ok = seg.windows(self._merits[1]) < now

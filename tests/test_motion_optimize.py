@@ -34,12 +34,9 @@ FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
 KNOWN = {
-    ("backflip", "keep", "torque"): "backflip: 17 (frame, joint) torques over their limits (lumbar spine in the push, "
-                                    "crouches and at take-off; shoulders and toes at take-off)",
-    # 0.21 m/s^2 on this machine after 100 passes, but 1.0-1.2 m/s^2 when the start moves by 1e-9 m (the run then
-    # stalls at 17-28 passes): not a dependable pass
-    ("backflip", "keep", "flight"): "backflip: flight CoM acceleration off g by 0.21 m/s^2 here, 1.0-1.2 under a "
-                                    "1e-9 m perturbation of the start",
+    ("backflip", "keep", "torque"): "backflip: 13 (frame, joint) torques over their limits by up to 5.6 %, all on "
+                                    "joints no contact acts on (lumbar spine in the push, at take-off, in flight and "
+                                    "at the landing; the shoulders at take-off)",
 }
 
 
@@ -86,6 +83,43 @@ def test_no_joint_leaves_its_range(name):
 def test_no_torque_above_its_limit(request, name):
     _xfail_if_known(request, name, "keep", "torque")
     assert case(name)[-1].torque_violations == 0
+
+
+@pytest.mark.parametrize("keys", ["keep", "replace"])
+def test_joints_the_contacts_can_relieve_end_within_their_limits(keys):
+    """The backflip's take-off asks for more moment than the balls of the feet give: only the toe tips can, and
+    the limit rows' aims go below zero until the toes are on their 28 N m (they were 60 % over with the aims
+    held at zero or above); the root residual takes the rest. What stays over is on joints no contact acts on."""
+    from modan_usd.solvers.motion.evaluation import Evaluator
+    from modan_usd.solvers.motion.layout import joint_layout
+
+    kin, motion, schedule, before, result, after = case("backflip", keys)
+    layout = joint_layout(kin)
+    ev = Evaluator(kin, layout, schedule).evaluate(result.motion.Q, motion.fps, inertia=False)
+    names = [kin.model.names[j] for j in range(kin.model.njoints)]
+    toes = [int(kin.model.joints[j].idx_v) for j, n in enumerate(names) if n.endswith("ToeBase")]
+    assert len(toes) == 2
+    limit = layout.torque_limit_nm[toes]
+    assert (np.abs(ev.tau_wanted[:, toes]) <= limit * (1 + 1e-4)).all()
+    assert np.isclose(np.abs(ev.tau_wanted[24, toes]), limit, rtol=1e-3).all()  # the take-off key: on the limit
+    over = np.abs(ev.tau_wanted[:, layout.actuated_v]) > layout.torque_limit_nm[layout.actuated_v] * (1 + 1e-4)
+    moved_by_contacts = np.abs(ev.distribution.generalized_N[:, layout.actuated_v]) > 1e-6
+    assert not (over & moved_by_contacts).any()
+
+
+def test_a_pass_that_lowers_no_merit_damps_the_root_step_and_goes_on():
+    """Levenberg-Marquardt on the root step: the backflip's replaced keys reach passes where no step lowers the
+    merit (the run used to end there, at pass 14, 23 torque violations); such a pass keeps the motion (step 0
+    in the log) and the next passes step again with a more damped root step."""
+    *_, result, after = case("backflip", "replace")
+    log = result.iterations
+    stalled = [i for i, r in enumerate(log[:-1]) if r.step == 0.0]
+    assert stalled
+    assert any(log[i + 1].step > 0.0 or log[i + 2].step > 0.0 for i in stalled if i + 2 < len(log))
+    merits = [r.merit for r in log]
+    assert all(b <= a for a, b in zip(merits, merits[1:], strict=False))
+    assert all(log[i + 1].merit == log[i].merit for i in stalled)  # (a record holds the merit its pass started at)
+    assert len(log) > stalled[0] + 10
 
 
 @pytest.mark.parametrize("name", ["walk", "stand_up"])

@@ -36,6 +36,11 @@ from modan_usd.solvers.motion.distribution_kernel import distribute_frames
 from modan_usd.solvers.motion.nnls import nnls_rows
 from modan_usd.solvers.motion.packing import packed_order, take
 
+#: Lowest aim of a limit row, in units of the joint's limit: an aim below zero pulls that joint's torque
+#: harder than the root rows pull it over, so a limit the contacts can meet is met (2026-12-13: the
+#: backflip's take-off toes stayed 60 % over with the aims held at zero or above).
+AIM_FLOOR = -20.0
+
 
 def friction_pyramid(mu: float, up: np.ndarray, edges: int = 4) -> np.ndarray:
     """Unit edge vectors of the pyramid inscribed in a friction cone.
@@ -153,7 +158,9 @@ def _limit_rows(g: np.ndarray, Jc: np.ndarray, edge_dirs: np.ndarray, Br: np.nda
     the weighted least squares then stops a little over it, by a compromise with the root rows. Each
     of the ``limit_updates`` further solves moves every aim whose joint is still over (or more than
     0.1% inside after an earlier move) by a safeguarded secant step on ``|tau_j|(a_j) = tau_max_j``
-    within the bracket ``0 <= a_j <= tau_max_j`` known so far (bisection when the secant leaves it):
+    within the bracket ``AIM_FLOOR tau_max_j <= a_j <= tau_max_j`` known so far (bisection when the secant
+    leaves it; an aim below zero pulls harder than the root rows, which push a toe over its limit when only
+    the toe tips can give the moment a take-off asks for):
     an augmented-Lagrangian multiplier update that ends with the torque on its limit and the root
     residual taking the rest. Joints that go over on the way are added with the limit as aim. A frame
     keeps its last solve with no joint over.
@@ -167,7 +174,9 @@ def _limit_rows(g: np.ndarray, Jc: np.ndarray, edge_dirs: np.ndarray, Br: np.nda
     tol = settings.limit_tolerance * finite
     sign = np.sign(tau)
     aim = np.broadcast_to(finite, tau.shape).copy()
-    lo, hi = np.zeros_like(aim), aim.copy()           # aims known to give |tau| under / over the limit
+    # aims known to give |tau| under / over the limit; an aim may go below zero (a row that pulls harder than
+    # the root rows: a joint the contacts can relieve ends on its limit, the root residual takes the rest)
+    lo, hi = AIM_FLOOR * aim, aim.copy()
     prev_aim, prev_excess = aim.copy(), np.full_like(aim, np.nan)   # first step: aim - excess (gain 1)
     fallbacks = 0
     best_c, best_free, found = None, None, np.zeros(n, dtype=bool)

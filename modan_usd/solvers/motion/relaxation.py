@@ -33,6 +33,9 @@ from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
 
 MINOR_JOINT_SHARE = 0.01  # largest joint change over largest root change below which a segment skips (a, 0)
+# Levenberg-Marquardt on the root step: a pass whose step lowers the merit at no factor multiplies the root
+# step's proximity weight by DAMPING_UP (up to DAMPING_CAP, then the run ends); an accepted pass divides it
+DAMPING_UP, DAMPING_DOWN, DAMPING_CAP = 100.0, 10.0, 1e6
 
 
 def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:
@@ -134,6 +137,7 @@ class Relaxation:
         self.slot = 0
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
         self.phi = merit(self.ev, self.ell, options.excess_weight)
+        self.damping = 1.0  # multiplies the root step's proximity: Levenberg-Marquardt on passes that fail
         self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial
 
     # ----------------------------------------------------------------- the unrelaxed correction
@@ -167,6 +171,7 @@ class Relaxation:
         # origin's change is ``S u``, ``S = [[I, [rho]x], [0, I]]``, ``rho`` the CoM seen from the origin
         rho = (sw.com - sw.p_root) * self.evaluator.flight[:, None]
         gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 3e-3)
+        gamma *= self.damping
         H, P, inner, A = (np.empty((F, 6, 6)) for _ in range(4))
         g = np.empty((F, 6))
         root_normal(sw.R_root, rho, np.ascontiguousarray(sw.M[:, root, root]), dist.root_columns,
@@ -242,7 +247,7 @@ class Relaxation:
         corr = float(np.sum(dx_full * dx_full))
         if not np.isfinite(corr):
             return PassOutcome(None, diverged=True)
-        if corr < eps:
+        if corr < eps and self.damping == 1.0:  # a damped correction is small because it is damped
             return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
         # every segment of free frames backtracks on its own window of the merit (see :mod:`.line_search`)
         seg = self.segments
@@ -281,6 +286,7 @@ class Relaxation:
                 record = self._record(it, corr, float(factors[:, 0].max()) * self.k, projector.rows.worst_m)
                 self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
                 self.locked = clamped
+                self.damping = max(1.0, self.damping / DAMPING_DOWN)
                 return PassOutcome(record)
             previous = search.at.copy()
             search.update(ok)
@@ -300,8 +306,14 @@ class Relaxation:
                     record = self._record(it, corr, alpha * self.k, projector.rows.worst_m)
                     self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
                     self.locked = clamped
+                    self.damping = max(1.0, self.damping / DAMPING_DOWN)
                     return PassOutcome(record)
             alpha *= 0.5
+        # no step lowered the merit: keep the motion and damp the next root step (a shorter step, turned
+        # towards the merit's descent), until the damping reaches its cap
+        if self.damping < DAMPING_CAP:
+            self.damping *= DAMPING_UP
+            return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m))
         return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
 
     def _record(self, it: int, corr: float, step: float, contact_error: float) -> IterationRecord:

@@ -34,8 +34,9 @@ from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitiv
 
 MINOR_JOINT_SHARE = 0.01  # largest joint change over largest root change below which a segment skips (a, 0)
 # Levenberg-Marquardt on the root step: a pass whose step lowers the merit at no factor multiplies the root
-# step's proximity weight by DAMPING_UP (up to DAMPING_CAP, then the run ends); an accepted pass divides it
-DAMPING_UP, DAMPING_DOWN, DAMPING_CAP = 100.0, 10.0, 1e6
+# step's proximity weight by DAMPING_UP (up to DAMPING_CAP, then the run ends); an accepted pass divides it by
+# DAMPING_DOWN (a slow release: a run that just needed the damping soon needs it again)
+DAMPING_UP, DAMPING_DOWN, DAMPING_CAP = 100.0, 2.0, 1e6
 
 
 def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:

@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pinocchio as pin
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.errors import InputError
+from modan_usd.solvers.motion.config_kernels import integrate_and_clamp, joint_groups
 from modan_usd.solvers.motion.contacts import (
     ContactSchedule,
     contact_positions,
@@ -21,7 +21,6 @@ from modan_usd.solvers.motion.correction import acceleration_correction
 from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
 from modan_usd.solvers.motion.friction import edge_columns
 from modan_usd.solvers.motion.integration import HeldIntegrator
-from modan_usd.solvers.motion.joint_ranges import clamp_to_ranges
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
@@ -106,6 +105,7 @@ class Relaxation:
             raise InputError(f"contact schedule has {contacts.n_frames} frames; the motion has {F}")
         self.schedule = contacts
         self.layout = layout = joint_layout(kin)
+        self._groups = joint_groups(kin.model)  # the joints of the compiled integrate
         character = kin.character
         self.up, self.ground = character.up_vector, character.environment.ground_height_m
         weight = character.total_mass_kg * character.environment.gravity_mps2
@@ -214,16 +214,10 @@ class Relaxation:
         With ``only`` (F,) and ``rest = (Q_out, clamped)`` of an earlier call whose ``dx`` agreed outside
         ``only``, only those frames are computed (each frame's result depends on its own ``q, dx`` alone).
         """
-        frames = self.free if only is None else self.free & only
+        frames = np.flatnonzero(self.free if only is None else self.free & only)
         out = Q.copy() if rest is None else rest[0].copy()
-        model = self.kin.model
-        for i in np.flatnonzero(frames):
-            out[i] = pin.integrate(model, Q[i], dx[i])
-        if rest is None:
-            return clamp_to_ranges(self.layout, out, frames, with_mask=True)
-        some = np.flatnonzero(frames)
-        clamped = rest[1].copy()
-        out[some], clamped[some] = clamp_to_ranges(self.layout, out[some], with_mask=True)
+        clamped = np.zeros((Q.shape[0], self.kin.nv), dtype=bool) if rest is None else rest[1].copy()
+        integrate_and_clamp(self.layout, self.kin.model, self._groups, Q, dx, frames, out, clamped)
         return out, clamped
 
     def _projector(self, sw, locked: np.ndarray | None = None) -> Projector:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from modan_usd.solvers.motion.integration import HeldIntegrator
+from modan_usd.solvers.motion.integration import HeldIntegrator, solve_banded_spd
 from modan_usd.solvers.motion.root_step import STENCIL, root_step
 
 
@@ -77,3 +77,29 @@ def test_root_step_is_the_block_least_squares(F):
         Af = A[np.ix_(free, free)]
         ref[free] = np.linalg.solve(Af + mu * np.trace(Af) / Af.shape[0] * np.eye(Af.shape[0]), b[free])
     np.testing.assert_allclose(u.ravel(), ref, atol=1e-7 * max(1.0, np.abs(ref).max()))
+
+
+def test_repeated_solves_equal_a_fresh_integrators_bit_for_bit():
+    """The band kept for the last weights and the stencil sums (np.add.at's order) change no bit."""
+    rng = np.random.default_rng(7)
+    for F in (3, 4, 30):
+        held = rng.random(F) < 0.3
+        weights = np.where(held, 0.5, 1.0)
+        reused = HeldIntegrator(held)
+        for _ in range(3):
+            x = rng.normal(size=(F, 5))
+            x[rng.random(x.shape) < 0.2] = -0.0
+            fresh = HeldIntegrator(held).solve(x, weights)
+            assert np.array_equal(reused.solve(x, weights), fresh)
+            # the reference stencil sums
+            wr = np.zeros_like(x)
+            np.add.at(wr, np.clip(np.arange(F), 1, F - 2), weights[:, None] * x)
+            rhs = np.zeros_like(wr)
+            rhs[:-2] += wr[1:-1]
+            rhs[1:-1] -= 2.0 * wr[1:-1]
+            rhs[2:] += wr[1:-1]
+            expected = np.zeros_like(x)
+            expected[reused.free] = solve_banded_spd(reused._band(weights), rhs[reused.free])
+            assert np.array_equal(fresh, expected)
+        other = rng.random(F) + 0.1  # other weights, another band
+        assert np.array_equal(reused.solve(x, other), HeldIntegrator(held).solve(x, other))

@@ -77,6 +77,7 @@ class HeldIntegrator:
         self.free = np.flatnonzero(~held)
         self.smallest = smallest
         self.center = np.clip(np.arange(held.size), 1, held.size - 2)
+        self._last_band: tuple[bytes, np.ndarray] | None = None  # (weights, band): a run solves with one weighting
 
     def _band(self, w: np.ndarray) -> np.ndarray:
         """Upper banded form (3, n_free) of the reduced normal matrix for row weights ``w``."""
@@ -120,11 +121,22 @@ class HeldIntegrator:
         if self.free.size == 0:
             return dx
         w = np.asarray(weights, dtype=float)
-        wr = np.zeros((F, h2_da.shape[1]))
-        np.add.at(wr, self.center, w[:, None] * h2_da)
+        y = w[:, None] * h2_da
+        if F >= 4:
+            # np.add.at(wr, center, y) in its order: the end rows land on frames 1 and F - 2 after their own
+            wr = np.zeros((F, h2_da.shape[1]))
+            wr[1:-1] = y[1:-1] + 0.0
+            wr[1] = (y[0] + 0.0) + y[1]
+            wr[-2] = (y[-2] + 0.0) + y[-1]
+        else:
+            wr = np.zeros((F, h2_da.shape[1]))
+            np.add.at(wr, self.center, y)
         rhs = np.zeros_like(wr)
         rhs[:-2] += wr[1:-1]
         rhs[1:-1] -= 2.0 * wr[1:-1]
         rhs[2:] += wr[1:-1]
-        dx[self.free] = solve_banded_spd(self._band(w), rhs[self.free])
+        key = w.tobytes()
+        if self._last_band is None or self._last_band[0] != key:
+            self._last_band = (key, self._band(w))
+        dx[self.free] = solve_banded_spd(self._last_band[1], rhs[self.free])
         return dx

@@ -209,20 +209,28 @@ class DynamicsWorkspace:
         other = self._slots.get((1 - slot, F))
         copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
         world = pin.Convention.WORLD
-        same = np.zeros(F, dtype=bool) if g_from is None else g_from[0]
-        for i, (keep, copy, done) in enumerate(zip(kept.tolist(), copied.tolist(), same.tolist(), strict=True)):
-            q = Q[i]
-            if done:
-                g[i] = g_from[1][i]
-            else:
-                g[i] = pin.rnea(model, data, q, V[i], A[i])
-            if keep or copy:
-                continue
-            # crba in world convention also computes the joint placements and Jacobians
-            # (bit for bit computeJointJacobians'), which the contact points' read
-            M[i] = pin.crba(model, data, q, world)
-            self._keep_placements(buf, i)
+        rnea, crba = pin.rnea, pin.crba
+        if g_from is None:
+            todo = range(F)
+        else:
+            same = g_from[0]
+            g[same] = g_from[1][same]
+            todo = np.flatnonzero(~same).tolist()
+        for i in todo:
+            g[i] = rnea(model, data, Q[i], V[i], A[i])
         fresh = np.flatnonzero(~kept & ~copied)
+        # crba in world convention also computes the joint placements and Jacobians
+        # (bit for bit computeJointJacobians'), which the contact points' read
+        if self._direct:
+            J_joints, P_joints, J_data, rows = buf.J_joints, buf.P_joints, self._J_data, self._joint_rows
+            for i in fresh.tolist():
+                M[i] = crba(model, data, Q[i], world)
+                J_joints[i] = J_data
+                P_joints[i] = rows
+        else:
+            for i in fresh.tolist():
+                M[i] = crba(model, data, Q[i], world)
+                self._keep_placements(buf, i)
         buf.inverted[fresh] = False
         buf.factored[fresh] = False
         if fresh.size:

@@ -30,6 +30,7 @@ from modan_usd.solvers.motion.friction import (
     root_weights,
 )
 from modan_usd.solvers.motion.layout import JointLayout
+from modan_usd.solvers.motion.torque_kernel import split_torques
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,22 +130,18 @@ class Evaluator:
             dist = self._distribute_some(sweep, prev.distribution, np.flatnonzero(~same))
         self._free = dist.free_sets
         layout = self.layout
-        tau_wanted = np.zeros_like(sweep.g)
+        remainder = np.ascontiguousarray(dist.remainder)
+        tau_wanted, tau, delta = np.empty_like(remainder), np.empty_like(remainder), np.empty_like(remainder)
+        force_rows = np.empty(remainder.shape, dtype=bool)  # root rows and saturated joints
         act = layout.actuated_v
-        tau_wanted[:, act] = dist.remainder[:, act]
         limit = layout.torque_limit_nm[act] * (1.0 - self.torque_margin)
-        tau = np.zeros_like(tau_wanted)
-        tau[:, act] = np.clip(tau_wanted[:, act], -limit, limit)
-        delta = dist.remainder - tau
-        saturated = np.abs(tau_wanted) > np.abs(tau)
+        split_torques(remainder, act, limit, layout.root_v if layout.has_free_root else -1, tau_wanted, tau, delta,
+                      force_rows)
         if layout.has_free_root:
             r = layout.root_v
             residual = root_wrench_world(delta[:, r:r + 6], sweep.R_root, sweep.p_root, sweep.com)
         else:
             residual = np.zeros((Q.shape[0], 6))
-        force_rows = saturated
-        if layout.has_free_root:
-            force_rows[:, layout.root_v:layout.root_v + 6] = True
         return Evaluation(V, A, sweep, dist, tau_wanted, tau, delta, residual, force_rows)
 
     def _distribute_some(self, sweep: Sweep, prev: Distribution, frames: np.ndarray) -> Distribution:

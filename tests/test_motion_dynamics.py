@@ -242,3 +242,17 @@ def test_spd_kernels_match_lapack():
     np.testing.assert_allclose(spd_inverse(A), np.linalg.inv(A), rtol=1e-10, atol=1e-12)
     A[2] = -np.eye(5)  # not positive definite: that frame by LU
     np.testing.assert_allclose(spd_solve(A, B)[2], -B[2])
+
+
+@pytest.mark.parametrize("k", [1, 5, 8, 12, 24, 33])
+def test_regularize_diagonal_is_the_einsum_shift_bit_for_bit(k):
+    from modan_usd.solvers.motion.spd_kernels import regularize_diagonal
+
+    rng = np.random.default_rng(k)
+    X = rng.normal(size=(20, k, k + 3)) * 10.0 ** rng.uniform(-6.0, 6.0, (20, 1, 1))
+    A = X @ X.transpose(0, 2, 1)
+    expected = A.copy()
+    scale = np.einsum("fii->f", expected) / k
+    expected[:, np.arange(k), np.arange(k)] += 1e-10 * scale[:, None] + 1e-12
+    regularize_diagonal(A, float(k))
+    assert np.array_equal(A, expected)

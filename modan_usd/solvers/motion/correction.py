@@ -38,16 +38,15 @@ from modan_usd.errors import InputError
 from modan_usd.solvers.motion.inertia_factor import InertiaFactor
 from modan_usd.solvers.motion.packing import packed_order, take
 from modan_usd.solvers.motion.projection import ConstraintRows, inertia_projection
-from modan_usd.solvers.motion.spd_kernels import spd_solve
+from modan_usd.solvers.motion.spd_kernels import regularize_diagonal, spd_solve
 
 DYNAMICS_MODES: tuple[str, ...] = ("hybrid", "forward")
 
 
 def _regularized_solve(G: np.ndarray, r: np.ndarray) -> np.ndarray:
     n = G.shape[-1]
-    scale = np.einsum("fii->f", G) / max(n, 1)
-    G = G.copy()
-    G[:, np.arange(n), np.arange(n)] += 1e-10 * scale[:, None] + 1e-12
+    G = np.array(G, dtype=float, order="C")  # a copy
+    regularize_diagonal(G, float(max(n, 1)))
     return spd_solve(G, r)
 
 

@@ -33,7 +33,7 @@ from numba import njit
 
 from modan_usd.solvers.motion.contacts import ContactSchedule, runs
 from modan_usd.solvers.motion.inertia_factor import InertiaFactor
-from modan_usd.solvers.motion.spd_kernels import SPDFactors
+from modan_usd.solvers.motion.spd_kernels import SPDFactors, regularize_diagonal
 
 
 def planted_targets(schedule: ContactSchedule, p_points: np.ndarray, anchors: np.ndarray, up: np.ndarray,
@@ -191,8 +191,7 @@ class Projector:
             else:
                 self.Y = (Winv[todo] * keep[:, None, :] * keep[:, :, None]) @ Jb.transpose(0, 2, 1)
             S = Jb @ self.Y
-        scale = np.einsum("fii->f", S) / R
-        S[:, np.arange(R), np.arange(R)] += 1e-10 * scale[:, None] + 1e-12
+        regularize_diagonal(S, float(R))
         self.S = SPDFactors(S)
 
     def apply(self, x: np.ndarray, *, use_error: bool = True) -> np.ndarray:

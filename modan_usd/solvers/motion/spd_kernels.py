@@ -59,6 +59,21 @@ def _factor_solve(L: np.ndarray, ok: np.ndarray, b: np.ndarray, x: np.ndarray) -
             cho_solve(L[f], L.shape[1], b[f], x[f])
 
 
+@njit(cache=True, nogil=True)
+def regularize_diagonal(A: np.ndarray, divisor: float) -> None:
+    """``A_f += (1e-10 tr(A_f) / divisor + 1e-12) I`` in place on (n, k, k) ``A``: each system's own regularization.
+
+    The trace summed in order, as ``np.einsum("fii->f", A)`` does (tested bit for bit).
+    """
+    for f in range(A.shape[0]):
+        trace = 0.0
+        for i in range(A.shape[1]):
+            trace += A[f, i, i]
+        shift = 1e-10 * (trace / divisor) + 1e-12
+        for i in range(A.shape[1]):
+            A[f, i, i] += shift
+
+
 class SPDFactors:
     """Cholesky factors of a batch of SPD matrices, for repeated solves (LU inverses where one is not SPD)."""
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from motions import humanoid
+from motions import humanoid, random_configurations
 
 from modan_usd.solvers.motion.config_kernels import integrate_and_clamp, integrate_frames, joint_groups
 from modan_usd.solvers.motion.joint_ranges import clamp_to_ranges
@@ -15,7 +15,7 @@ from modan_usd.solvers.motion.layout import joint_layout
 def _random(seed: int, F: int):
     kin = humanoid()
     rng = np.random.default_rng(seed)
-    Q = np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+    Q = random_configurations(kin, F)
     # steps from 1e-9 (every Taylor branch of exp3 and exp6) to about 3 rad
     dx = rng.normal(size=(F, kin.nv)) * 10.0 ** rng.uniform(-9.0, 0.3, (F, 1))
     dx[0] = 0.0

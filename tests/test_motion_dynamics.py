@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from motions import humanoid
+from motions import humanoid, random_configurations
 from scipy.spatial.transform import Rotation
 
 from modan_usd.character.model import Character, Link
@@ -87,7 +87,7 @@ def test_forward_correction_is_aba_of_the_feasible_forces():
     kin = humanoid()
     rng = np.random.default_rng(2)
     F = 4
-    Q = np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+    Q = random_configurations(kin, F)
     V, A = rng.normal(size=(F, kin.nv)), rng.normal(size=(F, kin.nv))
     tau = rng.normal(size=(F, kin.nv)) * 10.0
     sweep = DynamicsWorkspace(kin, foot_contact_points(kin)).sweep(Q, V, A)
@@ -157,7 +157,7 @@ def test_sweep_reuses_frames_of_equal_configurations_bit_for_bit():
     F = 6
 
     def configurations() -> np.ndarray:
-        return np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+        return random_configurations(kin, F)
 
     Q0, Q1, Q2 = configurations(), configurations(), configurations()
     Q1[:3] = Q0[:3]                                # copied from slot 0
@@ -213,7 +213,7 @@ def test_minv_is_computed_on_demand_and_kept_with_its_frames():
     kin = humanoid()
     rng = np.random.default_rng(8)
     F = 4
-    Q = np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+    Q = random_configurations(kin, F)
     V, A = rng.normal(size=(F, kin.nv)), rng.normal(size=(F, kin.nv))
     ws = DynamicsWorkspace(kin, foot_contact_points(kin))
     first = ws.sweep(Q, V, A).Minv.copy()
@@ -221,7 +221,7 @@ def test_minv_is_computed_on_demand_and_kept_with_its_frames():
     for i in range(F):
         assert np.array_equal(first[i], pin.computeMinverse(kin.model, data, Q[i]))
     Q2 = Q.copy()
-    Q2[1:] = [pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F - 1)]
+    Q2[1:] = random_configurations(kin, F - 1)
     again = ws.sweep(Q2, V, A, slot=0)
     assert np.array_equal(again.Minv[0], first[0])  # a kept frame keeps its inverse
     np.testing.assert_allclose(again.M[1] @ again.Minv[1], np.eye(kin.nv), atol=1e-8)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from motions import humanoid
+from motions import humanoid, random_configurations
 
 from modan_usd.solvers.motion.contacts import foot_contact_points
 from modan_usd.solvers.motion.correction import acceleration_correction
@@ -17,7 +17,7 @@ from modan_usd.solvers.motion.projection import ConstraintRows, Projector
 def _sweep(seed: int, F: int = 5):
     kin = humanoid()
     rng = np.random.default_rng(seed)
-    Q = np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(F)])
+    Q = random_configurations(kin, F)
     V, A = rng.normal(size=(F, kin.nv)), rng.normal(size=(F, kin.nv))
     ws = DynamicsWorkspace(kin, foot_contact_points(kin))
     return kin, ws, Q, V, A, ws.sweep(Q, V, A), rng
@@ -75,7 +75,7 @@ def test_factor_is_computed_on_demand_and_kept_with_its_frames():
     first = sweep.factor
     U0, D0 = first.U.copy(), first.D.copy()
     Q2 = Q.copy()
-    Q2[1:] = [pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(3)]
+    Q2[1:] = random_configurations(kin, 3)
     again = ws.sweep(Q2, V, A, slot=0).factor
     assert np.array_equal(again.U[0], U0[0]) and np.array_equal(again.D[0], D0[0])  # kept frame
     copied = ws.sweep(Q, V, A, slot=1).factor  # slot 1 copies frame 0 from slot 0, computes the others

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 import pytest
-from motions import humanoid, vertical_jump
+from motions import humanoid, random_configurations, vertical_jump
 from scipy.spatial.transform import Rotation, Slerp
 
 from modan_usd.errors import InputError
@@ -30,10 +29,6 @@ def kin():
 @pytest.fixture(scope="module")
 def keys(kin):
     return vertical_jump(kin).keyframes()
-
-
-def _random_q(kin, rng, n):
-    return np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(n)])
 
 
 @pytest.mark.parametrize("method", ["linear", "spline"])
@@ -86,8 +81,7 @@ def test_spline_link_poses_pass_through_keys(kin, keys):
 
 
 def test_configurations_from_link_poses_recover_orientations(kin):
-    rng = np.random.default_rng(3)
-    Q = _random_q(kin, rng, 5)
+    Q = random_configurations(kin, 5)
     layout = joint_layout(kin)
     for slot in layout.sph_q:  # revolute joints only rotate about their axes, so any q is consistent
         Q[:, slot:slot + 4] = Rotation.random(5, random_state=1).as_quat()

@@ -10,7 +10,7 @@ from motions import humanoid, random_configurations
 from modan_usd.solvers.motion.contacts import foot_contact_points
 from modan_usd.solvers.motion.correction import acceleration_correction
 from modan_usd.solvers.motion.dynamics import DynamicsWorkspace
-from modan_usd.solvers.motion.inertia_factor import InertiaFactor, decompose, tree_structure
+from modan_usd.solvers.motion.inertia_factor import InertiaFactor, decompose, half_solve_rows, tree_structure
 from modan_usd.solvers.motion.projection import ConstraintRows, Projector
 
 
@@ -68,6 +68,52 @@ def test_solves_match_pinocchio_and_the_inverse():
     Z = factor.half_solve_rows(J, np.arange(F))
     np.testing.assert_allclose(Z @ Z.transpose(0, 2, 1), J @ Minv @ J.transpose(0, 2, 1), rtol=1e-9, atol=1e-11)
     assert isinstance(factor, InertiaFactor)
+
+
+def _half_solve_reference(U, D, subtree, parents, frames, B):
+    """Row by row in plain Python: the sweep on the ancestors of each row's nonzero entries."""
+    Z = np.zeros_like(B)
+    for t, f in enumerate(frames):
+        for c in range(B.shape[1]):
+            support = set()
+            for k in np.flatnonzero(B[t, c]):
+                while k >= 0 and k not in support:
+                    support.add(int(k))
+                    k = parents[k]
+            support = sorted(support)
+            for i in range(len(support) - 1, -1, -1):
+                k = support[i]
+                s = B[t, c, k]
+                for m in support[i + 1:]:
+                    if m < k + subtree[k]:
+                        s -= U[f, k, m] * Z[t, c, m]
+                Z[t, c, k] = s
+            for k in support:
+                Z[t, c, k] /= np.sqrt(D[f, k])
+    return Z
+
+
+def test_half_solve_rows_is_the_row_by_row_sweep_bit_for_bit():
+    kin, ws, Q, V, A, sweep, rng = _sweep(6)
+    factor, nv = sweep.factor, kin.nv
+    J = sweep.J_points.reshape(Q.shape[0], -1, nv)  # the rows of a point, and of the points of a link, share a chain
+    frames = np.array([4, 1, 1, 0])
+    B = np.concatenate([J[frames], rng.normal(size=(frames.size, 8, nv))], axis=1)
+    B[:, -8:-5, 6:] = 0.0  # rows on the root alone
+    B[:, -5, 3] = 0.0  # a zero entry between nonzero ones
+    B[:, -4] = B[:, -5] * 2.0  # the same support again
+    B[:, -3] = 0.0  # a zero row between rows
+    B[:, -2, 20:] = 0.0
+    B[:, -1] = B[:, -2]
+    B[:, -1, 19] = 0.0  # zero on the deepest coordinate of the support before: a smaller support
+    B[0, 3] = 0.0  # zero rows within a link's rows
+    B[1, 1, 0] = 0.0
+    B[1, 2] = J[1, 0] * (rng.random(nv) < 0.5)
+    for b in (B, np.zeros((2, 3, nv))):
+        Z = np.empty_like(b)
+        half_solve_rows(factor.U, factor.D, factor.subtree, factor.parents, frames[:b.shape[0]], b, Z)
+        assert np.array_equal(Z, _half_solve_reference(factor.U, factor.D, factor.subtree, factor.parents,
+                                                       frames[:b.shape[0]], b))
 
 
 def test_factor_is_computed_on_demand_and_kept_with_its_frames():

@@ -62,13 +62,34 @@ def decompose(M: np.ndarray, subtree: np.ndarray, parents: np.ndarray, frames: n
                 i = parents[i]
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _support(b: np.ndarray, parents: np.ndarray, mark: np.ndarray, out: np.ndarray) -> int:
+    """The nonzero entries of ``b`` and their ancestors, ascending, into ``out``; their count (``mark`` left clear)."""
+    nv = b.size
+    for k in range(nv - 1, -1, -1):
+        if b[k] != 0.0 or mark[k]:
+            mark[k] = True
+            if parents[k] >= 0:
+                mark[parents[k]] = True
+    n = 0
+    for k in range(nv):
+        if mark[k]:
+            out[n] = k
+            n += 1
+            mark[k] = False
+    return n
+
+
 @njit(cache=True, nogil=True)
 def half_solve_rows(U: np.ndarray, D: np.ndarray, subtree: np.ndarray, parents: np.ndarray, frames: np.ndarray,
                     B: np.ndarray, Z: np.ndarray) -> None:
     """``Z[t, c] = D^-1/2 U^-1 B[t, c]`` for the factors of frame ``frames[t]``, so that ``B M^-1 B^T = Z Z^T``.
 
     ``(U^-1 b)_k = b_k - sum_{m in s(k)} U_km (U^-1 b)_m`` is nonzero only on the ancestors of ``b``'s
-    nonzero entries (a contact row's: its link's chain), so each row is swept on that set alone.
+    nonzero entries (a contact row's: its link's chain), so each row is swept on that set alone. The
+    next rows of a frame with the same set (the three rows of a point, the points of one link: their
+    nonzero entries inside it and nonzero on its deepest coordinates) are swept with it, each in the
+    same order of operations as alone.
 
     Args:
         U: (F, nv, nv) factors of :func:`decompose`.
@@ -80,35 +101,52 @@ def half_solve_rows(U: np.ndarray, D: np.ndarray, subtree: np.ndarray, parents: 
         Z: (T, C, nv) written.
     """
     nv, C = U.shape[1], B.shape[1]
-    mark = np.zeros(nv, dtype=np.bool_)
-    support = np.empty(nv, dtype=np.int64)
+    mark, inside = np.zeros(nv, dtype=np.bool_), np.zeros(nv, dtype=np.bool_)
+    support, last = np.empty(nv, dtype=np.int64), np.empty(nv, dtype=np.int64)
+    root_D, acc, z = np.empty(nv), np.empty(C), np.empty((nv, C))  # z[i, c]: row c0 + c on support[i]
     for t in range(frames.size):
         f = frames[t]
-        Uf, Df = U[f], D[f]
-        for c in range(C):
-            b, z = B[t, c], Z[t, c]
-            for k in range(nv - 1, -1, -1):  # the nonzero entries and their ancestors
-                mark[k] = b[k] != 0.0 or mark[k]
-                if mark[k] and parents[k] >= 0:
-                    mark[parents[k]] = True
-                z[k] = 0.0
-            n = 0
-            for k in range(nv):
-                if mark[k]:
-                    support[n] = k
-                    n += 1
-                mark[k] = False
+        Uf, Bt, Zt = U[f], B[t], Z[t]
+        for k in range(nv):
+            root_D[k] = np.sqrt(D[f, k])
+        Zt[:, :] = 0.0
+        c0 = 0
+        while c0 < C:
+            n = _support(Bt[c0], parents, mark, support)
+            for i in range(n):  # support positions i + 1 .. last[i] - 1 are in support[i]'s subtree
+                end, e = support[i] + subtree[support[i]], i + 1
+                while e < n and support[e] < end:
+                    e += 1
+                last[i] = e
+                inside[support[i]] = True
+            c1 = c0 + 1  # the group c0 .. c1 - 1 of rows with this support
+            while c1 < C:
+                b, outside = Bt[c1], False
+                for k in range(nv):
+                    outside |= (b[k] != 0.0) & ~inside[k]
+                for i in range(n):  # the deepest coordinates (no descendant in the support)
+                    outside |= last[i] == i + 1 and b[support[i]] == 0.0
+                if outside:
+                    break
+                c1 += 1
+            for i in range(n):
+                inside[support[i]] = False
+            g = c1 - c0
             for i in range(n - 1, -1, -1):
                 k = support[i]
-                s = b[k]
-                end = k + subtree[k]
-                j = i + 1
-                while j < n and support[j] < end:
-                    s -= Uf[k, support[j]] * z[support[j]]
-                    j += 1
-                z[k] = s
+                for c in range(g):
+                    acc[c] = Bt[c0 + c, k]
+                for j in range(i + 1, last[i]):
+                    u = Uf[k, support[j]]
+                    for c in range(g):
+                        acc[c] -= u * z[j, c]
+                for c in range(g):
+                    z[i, c] = acc[c]
             for i in range(n):
-                z[support[i]] /= np.sqrt(Df[support[i]])
+                k = support[i]
+                for c in range(g):
+                    Zt[c0 + c, k] = z[i, c] / root_D[k]
+            c0 = c1
 
 
 @njit(cache=True, nogil=True)

@@ -37,8 +37,14 @@ import pinocchio as pin
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.contacts import ContactPoint
 from modan_usd.solvers.motion.inertia_factor import InertiaFactor, decompose, tree_structure
-from modan_usd.solvers.motion.rotations import cross, skew
-from modan_usd.solvers.motion.sweep_kernels import contact_points, quaternion_matrices
+from modan_usd.solvers.motion.rotations import skew
+from modan_usd.solvers.motion.sweep_kernels import (
+    contact_points,
+    copy_frames,
+    quaternion_matrices,
+    root_com,
+    root_wrench,
+)
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
 
@@ -144,6 +150,7 @@ class DynamicsWorkspace:
         self._point_support = np.ascontiguousarray(support[self.point_link])
         self._slots: dict[tuple[int, int], _SlotBuffers] = {}
         self._subtree, self._parents = tree_structure(model)
+        self._root_v = int(kin.idx_v[0]) if kin.character.links[0].joint_type == "free" else -1
 
     def _buffers(self, slot: int, F: int) -> _SlotBuffers:
         # fresh (F, nv, nv) arrays cost page faults every call; reuse one set per slot
@@ -235,17 +242,20 @@ class DynamicsWorkspace:
         buf.factored[fresh] = False
         if fresh.size:
             self._fill_points(buf, Q, fresh)
-            R, p = buf.R_root[fresh], buf.p_root[fresh]
-            buf.com[fresh] = p + (R @ self._com_in_root(M, fresh)[..., None])[..., 0]
+            r = self._root_v
+            if r >= 0:
+                root_com(M, buf.R_root, buf.p_root, r, fresh, buf.com)
+            else:  # no free root: the centre of mass in the root frame is not read off M (zero, as before)
+                buf.com[fresh] = buf.p_root[fresh] + (buf.R_root[fresh] @ np.zeros((fresh.size, 3, 1)))[..., 0]
         pulled = np.flatnonzero(copied)
         if pulled.size:
             for name in _SlotBuffers.PER_Q:
-                getattr(buf, name)[pulled] = getattr(other, name)[pulled]
-            have = pulled[other.inverted[pulled]]
-            buf.Minv[have] = other.Minv[have]
+                _copy(getattr(other, name), getattr(buf, name), pulled)
+            _copy(other.Minv, buf.Minv, pulled[other.inverted[pulled]])
             buf.inverted[pulled] = other.inverted[pulled]
             have = pulled[other.factored[pulled]]
-            buf.U[have], buf.D[have] = other.U[have], other.D[have]
+            _copy(other.U, buf.U, have)
+            _copy(other.D, buf.D, have)
             buf.factored[pulled] = other.factored[pulled]
         buf.Q_rad[~kept] = Q[~kept]
         return Sweep(g, M, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com,
@@ -312,15 +322,6 @@ class DynamicsWorkspace:
             R[i], p[i] = placement.rotation, placement.translation
         return R, p
 
-    def _com_in_root(self, M: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        """Centre of mass in the root frame of some frames from the root block of ``M``: ``M[3:6, 0:3] = m [c]x``."""
-        r = int(self.kin.idx_v[0]) if self.kin.character.links[0].joint_type == "free" else -1
-        if r < 0:
-            return np.zeros((frames.size, 3))
-        mass = M[frames, r, r]
-        block = M[frames, r + 3:r + 6, r:r + 3]
-        return np.stack([block[:, 2, 1], block[:, 0, 2], block[:, 1, 0]], axis=1) / mass[:, None]
-
 
 def root_wrench_world(rows_local: np.ndarray, R_root: np.ndarray, p_root: np.ndarray,
                       com: np.ndarray) -> np.ndarray:
@@ -335,6 +336,14 @@ def root_wrench_world(rows_local: np.ndarray, R_root: np.ndarray, p_root: np.nda
     Returns:
         (F, 6): force (N) then torque about the centre of mass (N m), world axes.
     """
-    force = (R_root @ rows_local[:, :3, None])[..., 0]
-    torque_root = (R_root @ rows_local[:, 3:6, None])[..., 0]
-    return np.concatenate([force, torque_root + cross(p_root - com, force)], axis=1)
+    out = np.empty((rows_local.shape[0], 6))
+    root_wrench(rows_local, R_root, p_root, com, out)  # the NumPy products' arithmetic in one pass
+    return out
+
+
+def _copy(src: np.ndarray, dst: np.ndarray, frames: np.ndarray) -> None:
+    """``dst[frames] = src[frames]`` for contiguous (F, ...) buffers, without a temporary."""
+    if not (src.flags.c_contiguous and dst.flags.c_contiguous):
+        dst[frames] = src[frames]
+    elif frames.size:
+        copy_frames(src.reshape(src.shape[0], -1), dst.reshape(dst.shape[0], -1), frames)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from modan_usd.solvers.motion.small_products import gemv_row
+
 
 @njit(cache=True, nogil=True)
 def contact_points(J: np.ndarray, links: np.ndarray, point_link: np.ndarray, point_local: np.ndarray,
@@ -71,3 +73,51 @@ def quaternion_matrices(quat: np.ndarray) -> np.ndarray:
         R[b, 2, 1] = 2.0 * (y * z + x * w)
         R[b, 2, 2] = 1.0 - 2.0 * (x * x + y * y)
     return R
+
+
+@njit(cache=True, nogil=True)
+def root_com(M: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, root_v: int, frames: np.ndarray,
+             com: np.ndarray) -> None:
+    """Centre of mass of some frames from the root block of ``M`` (``M[3:6, 0:3] = m [c]x``, root frame).
+
+    ``com = p + R c`` with ``c = (M_53, M_32, M_40) / M_00`` (root rows; ``R c`` as NumPy's ``@``,
+    :mod:`.small_products`).
+
+    Args:
+        M: (F, nv, nv) joint-space inertia.
+        R_root: (F, 3, 3) root rotations.
+        p_root: (F, 3) root positions, m.
+        root_v: First velocity index of the free root.
+        frames: Frame indices to compute.
+        com: (F, 3) written on ``frames``, m.
+    """
+    r = root_v
+    for f in frames:
+        mass = M[f, r, r]
+        c0, c1, c2 = M[f, r + 5, r + 1] / mass, M[f, r + 3, r + 2] / mass, M[f, r + 4, r] / mass
+        for i in range(3):
+            com[f, i] = p_root[f, i] + gemv_row(R_root[f, i, 0], R_root[f, i, 1], R_root[f, i, 2], c0, c1, c2)
+
+
+@njit(cache=True, nogil=True)
+def copy_frames(src: np.ndarray, dst: np.ndarray, frames: np.ndarray) -> None:
+    """``dst[f] = src[f]`` for ``f`` in ``frames``, (F, n) arrays (one pass, no temporary)."""
+    for f in frames:
+        for k in range(src.shape[1]):
+            dst[f, k] = src[f, k]
+
+
+@njit(cache=True, nogil=True)
+def root_wrench(rows: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, com: np.ndarray,
+                out: np.ndarray) -> None:
+    """:func:`.dynamics.root_wrench_world` in one pass (``R x`` as NumPy's ``@``, the cross product as ``np.cross``)."""
+    for f in range(rows.shape[0]):
+        R = R_root[f]
+        force = np.empty(3)
+        for i in range(3):
+            force[i] = gemv_row(R[i, 0], R[i, 1], R[i, 2], rows[f, 0], rows[f, 1], rows[f, 2])
+            out[f, i] = force[i]
+        d0, d1, d2 = p_root[f, 0] - com[f, 0], p_root[f, 1] - com[f, 1], p_root[f, 2] - com[f, 2]
+        moment = (d1 * force[2] - d2 * force[1], d2 * force[0] - d0 * force[2], d0 * force[1] - d1 * force[0])
+        for i in range(3):
+            out[f, 3 + i] = gemv_row(R[i, 0], R[i, 1], R[i, 2], rows[f, 3], rows[f, 4], rows[f, 5]) + moment[i]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from modan_usd.solvers.motion.integration import HeldIntegrator, solve_banded_spd
+from modan_usd.solvers.motion.integration import HeldIntegrator, solve_banded_spd, stencil_rhs
 from modan_usd.solvers.motion.root_step import STENCIL, root_step
 
 
@@ -103,3 +103,23 @@ def test_repeated_solves_equal_a_fresh_integrators_bit_for_bit():
             assert np.array_equal(fresh, expected)
         other = rng.random(F) + 0.1  # other weights, another band
         assert np.array_equal(reused.solve(x, other), HeldIntegrator(held).solve(x, other))
+
+
+def test_stencil_rhs_is_the_slice_updates_bit_for_bit():
+    """The compiled right-hand side equals NumPy's slice sums on the free rows, signed zeros included."""
+    rng = np.random.default_rng(8)
+    for F in (4, 5, 6, 31):
+        held = rng.random(F) < 0.3
+        free = np.flatnonzero(~held)
+        weights = np.where(held, rng.random(F), 1.0)
+        x = rng.normal(size=(F, 7))
+        x[rng.random(x.shape) < 0.3] = -0.0
+        wr = np.zeros_like(x)
+        np.add.at(wr, np.clip(np.arange(F), 1, F - 2), weights[:, None] * x)
+        rhs = np.zeros_like(wr)
+        rhs[:-2] += wr[1:-1]
+        rhs[1:-1] -= 2.0 * wr[1:-1]
+        rhs[2:] += wr[1:-1]
+        out = np.empty((free.size, 7))
+        stencil_rhs(x, weights, free, out)
+        assert np.array_equal(out, rhs[free]) and np.array_equal(np.signbit(out), np.signbit(rhs[free]))

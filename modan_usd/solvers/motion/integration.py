@@ -28,6 +28,7 @@ frames; each solve is O(F d).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.linalg import LinAlgError
 from scipy.linalg.lapack import dpbsv
 
@@ -57,6 +58,41 @@ def solve_banded_spd(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
     if info < 0:
         raise ValueError(f"illegal value in {-info}th argument of internal pbsv")
     return x
+
+
+@njit(cache=True, nogil=True)
+def stencil_rhs(h2_da: np.ndarray, w: np.ndarray, free: np.ndarray, out: np.ndarray) -> None:
+    """The free rows of the normal equations' right-hand side ``D2^T (w h^2 da)`` (F >= 4), in NumPy's order.
+
+    With ``y = w h^2 da`` and ``r_c`` the stencil rows (``r_1 = (y_0 + 0) + y_1``, ``r_{F-2} = (y_{F-2} + 0)
+    + y_{F-1}``, ``r_c = y_c + 0`` else), row ``i`` is ``((0 + r_{i+1}) - 2 r_i) + r_{i-1}`` (the terms
+    that exist), as :meth:`HeldIntegrator.solve`'s slice updates sum them.
+
+    Args:
+        h2_da: (F, d) wanted changes times ``h^2``.
+        w: (F,) row weights.
+        free: (n,) the free frames, ascending.
+        out: (n, d) written.
+    """
+    F, d = h2_da.shape
+    wr = np.empty((F, d))
+    for c in range(1, F - 1):
+        for j in range(d):
+            wr[c, j] = w[c] * h2_da[c, j] + 0.0
+    for j in range(d):
+        wr[1, j] = (w[0] * h2_da[0, j] + 0.0) + w[1] * h2_da[1, j]
+        wr[F - 2, j] = (w[F - 2] * h2_da[F - 2, j] + 0.0) + w[F - 1] * h2_da[F - 1, j]
+    for t in range(free.size):
+        i = free[t]
+        for j in range(d):
+            r = 0.0
+            if i <= F - 3:
+                r = r + wr[i + 1, j]
+            if 1 <= i <= F - 2:
+                r = r - 2.0 * wr[i, j]
+            if i >= 2:
+                r = r + wr[i - 1, j]
+            out[t, j] = r
 
 
 class HeldIntegrator:
@@ -121,6 +157,14 @@ class HeldIntegrator:
         if self.free.size == 0:
             return dx
         w = np.asarray(weights, dtype=float)
+        key = w.tobytes()
+        if self._last_band is None or self._last_band[0] != key:
+            self._last_band = (key, self._band(w))
+        if F >= 4 and h2_da.dtype == np.float64:  # the right-hand side below in one compiled pass
+            rhs = np.empty((self.free.size, h2_da.shape[1]))
+            stencil_rhs(np.ascontiguousarray(h2_da), np.ascontiguousarray(w), self.free, rhs)
+            dx[self.free] = solve_banded_spd(self._last_band[1], rhs)
+            return dx
         y = w[:, None] * h2_da
         if F >= 4:
             # np.add.at(wr, center, y) in its order: the end rows land on frames 1 and F - 2 after their own
@@ -135,8 +179,5 @@ class HeldIntegrator:
         rhs[:-2] += wr[1:-1]
         rhs[1:-1] -= 2.0 * wr[1:-1]
         rhs[2:] += wr[1:-1]
-        key = w.tobytes()
-        if self._last_band is None or self._last_band[0] != key:
-            self._last_band = (key, self._band(w))
         dx[self.free] = solve_banded_spd(self._last_band[1], rhs[self.free])
         return dx

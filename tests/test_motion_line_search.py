@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-import numpy as np
+from types import SimpleNamespace
 
-from modan_usd.solvers.motion.line_search import Backtracking, segments
+import numpy as np
+import pytest
+
+from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 
 
 def _walk(search: Backtracking, segment: int) -> list[tuple[float, float]]:
@@ -34,3 +37,18 @@ def test_largest_is_per_segment_over_its_run():
     seg = segments(free, np.zeros(free.size, dtype=bool))
     x = np.array([9.0, 1.0, 3.0, 9.0, 2.0, 5.0, 4.0, 9.0])
     np.testing.assert_array_equal(seg.largest(x), [3.0, 5.0])
+
+
+@pytest.mark.parametrize("nv", [3, 8, 12, 54, 130])
+def test_frame_merits_are_the_numpy_row_sums_bit_for_bit(nv):
+    rng = np.random.default_rng(nv)
+    F = 25
+    res = rng.normal(size=(F, 6)) * 10.0 ** rng.uniform(-4, 4, size=(F, 6))
+    tau_wanted = rng.normal(size=(F, nv)) * 50.0
+    tau = np.clip(tau_wanted, -40.0, 40.0)
+    tau_wanted[3] = tau[3]  # a frame with no excess
+    ev = SimpleNamespace(root_residual=res, torque_excess=tau_wanted - tau)
+    for ell, w in ((1.0, 1.0), (0.7, 3.0)):
+        expected = (np.sum(res[:, :3] ** 2, axis=1) + np.sum(res[:, 3:] ** 2, axis=1) / ell**2
+                    + np.sum(ev.torque_excess**2, axis=1) * (w / ell) ** 2)
+        assert np.array_equal(frame_merits(ev, ell, w), expected)

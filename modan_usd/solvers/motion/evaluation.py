@@ -15,6 +15,7 @@ Forward dynamics of the feasible forces then gives
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -59,9 +60,9 @@ class Evaluation:
     root_residual: np.ndarray
     force_rows: np.ndarray
 
-    @property
+    @cached_property
     def torque_excess(self) -> np.ndarray:
-        """(F, nv) ``tau* - tau``: torque above the limits, N m."""
+        """(F, nv) ``tau* - tau``: torque above the limits, N m (computed once; do not write into it)."""
         return self.tau_wanted - self.tau
 
 

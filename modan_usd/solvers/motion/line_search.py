@@ -23,18 +23,63 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from numba import njit
 
 from modan_usd.solvers.motion.evaluation import Evaluation
 
 
 def frame_merits(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> np.ndarray:
-    """(F,) ``m_i = |F_i|^2 + |T_i / l|^2 + |w x_i / l|^2``, N^2 (their sum is the merit)."""
-    res = ev.root_residual
-    return (
-        np.sum(res[:, :3] ** 2, axis=1)
-        + np.sum(res[:, 3:] ** 2, axis=1) / length_scale_m**2
-        + np.sum(ev.torque_excess**2, axis=1) * (excess_weight / length_scale_m) ** 2
-    )
+    """(F,) ``m_i = |F_i|^2 + |T_i / l|^2 + |w x_i / l|^2``, N^2 (their sum is the merit).
+
+    One compiled pass (:func:`_frame_merits`), bit for bit the NumPy expression
+    ``sum(F^2, 1) + sum(T^2, 1) / l^2 + sum(x^2, 1) (w / l)^2``.
+    """
+    res = np.ascontiguousarray(ev.root_residual, dtype=float)
+    excess = np.ascontiguousarray(ev.torque_excess, dtype=float)
+    if excess.shape[1] > 128:  # NumPy's pairwise sum splits longer rows
+        return (np.sum(res[:, :3] ** 2, axis=1) + np.sum(res[:, 3:] ** 2, axis=1) / length_scale_m**2
+                + np.sum(excess**2, axis=1) * (excess_weight / length_scale_m) ** 2)
+    out = np.empty(res.shape[0])
+    _frame_merits(res, excess, length_scale_m**2, (excess_weight / length_scale_m) ** 2, out)
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _pairwise_sum(a: np.ndarray, n: int) -> float:
+    """``np.sum`` of non-negative ``a[:n]`` (n <= 128) in NumPy's order (eight partial sums from 8 entries on)."""
+    if n < 8:
+        s = 0.0
+        for i in range(n):
+            s += a[i]
+        return 0.0 + s
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - n % 8:
+        r0, r1, r2, r3 = r0 + a[i], r1 + a[i + 1], r2 + a[i + 2], r3 + a[i + 3]
+        r4, r5, r6, r7 = r4 + a[i + 4], r5 + a[i + 5], r6 + a[i + 6], r7 + a[i + 7]
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += a[i]
+        i += 1
+    return 0.0 + s
+
+
+@njit(cache=True, nogil=True)
+def _frame_merits(res: np.ndarray, excess: np.ndarray, l2: float, k2: float, out: np.ndarray) -> None:
+    """``out_i = sum(res_i[:3]^2) + sum(res_i[3:]^2) / l2 + sum(excess_i^2) k2`` (NumPy's row sums)."""
+    nv = excess.shape[1]
+    sq = np.empty(max(nv, 3))
+    for f in range(res.shape[0]):
+        for d in range(3):
+            sq[d] = res[f, d] * res[f, d]
+        force = _pairwise_sum(sq, 3)
+        for d in range(3):
+            sq[d] = res[f, 3 + d] * res[f, 3 + d]
+        torque = _pairwise_sum(sq, 3)
+        for j in range(nv):
+            sq[j] = excess[f, j] * excess[f, j]
+        out[f] = (force + torque / l2) + _pairwise_sum(sq, nv) * k2
 
 
 @dataclass(frozen=True, eq=False)

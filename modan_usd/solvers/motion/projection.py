@@ -106,7 +106,7 @@ def _rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray, frame
                 count[f] += 1
     todo = np.flatnonzero(count)
     width = count.max() if F else 0
-    J = np.zeros((todo.size, width, nv))
+    J = np.empty((todo.size, width, nv))  # every row written once: the points' rows, then zero padding
     error = np.zeros((todo.size, width))
     for t in range(todo.size):
         f = todo[t]
@@ -114,13 +114,18 @@ def _rows(J_points: np.ndarray, p_points: np.ndarray, targets: np.ndarray, frame
         for p in range(P):
             if not np.isnan(targets[f, p, 0]):
                 for d in range(3):
-                    J[t, r] = J_points[f, p, d]
+                    for c in range(nv):
+                        J[t, r, c] = J_points[f, p, d, c]
                     error[t, r] = p_points[f, p, d] - targets[f, p, d]
                     r += 1
             elif ground and on_ground[p] and p_points[f, p, u] - ground_m < 0.0:
-                J[t, r] = J_points[f, p, u]
+                for c in range(nv):
+                    J[t, r, c] = J_points[f, p, u, c]
                 error[t, r] = p_points[f, p, u] - ground_m
                 r += 1
+        for k in range(r, width):
+            for c in range(nv):
+                J[t, k, c] = 0.0
     return todo, J, error
 
 

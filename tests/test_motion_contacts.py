@@ -199,3 +199,20 @@ def test_compiled_distribution_matches_the_numpy_steps():
         np.testing.assert_allclose(a.forces_N, b.forces_N, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(a.root_columns, b.root_columns, rtol=1e-12, atol=1e-12)
         assert np.array_equal(a.free_sets, b.free_sets)
+
+
+def test_edge_forces_are_numpys_product_bit_for_bit():
+    """The compiled four-edge forces round as NumPy's per-point ``c @ edges`` (signed zeros included)."""
+    from modan_usd.solvers.motion.distribution_kernel import edge_forces
+    from modan_usd.solvers.motion.friction import friction_pyramid
+
+    rng = np.random.default_rng(11)
+    F, P = 30, 10
+    pyramid = friction_pyramid(0.8, np.array([0.0, 1.0, 0.0]))
+    for edges in (rng.normal(size=(F, P, 4, 3)), np.broadcast_to(pyramid, (F, P, 4, 3)).copy()):
+        c = np.abs(rng.normal(size=(F, 4 * P))) * 10.0 ** rng.uniform(-3, 3, size=(F, 4 * P))
+        c[rng.random(c.shape) < 0.5] = 0.0  # edges outside the active set
+        expected = (c.reshape(F, P, 1, 4) @ edges)[:, :, 0]
+        out = np.empty((F, P, 3))
+        edge_forces(c, edges, out)
+        assert np.array_equal(out, expected) and np.array_equal(np.signbit(out), np.signbit(expected))

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from modan_usd.solvers.motion.nnls_kernel import solve_one
+from modan_usd.solvers.motion.small_products import fma
 
 
 @njit(cache=True, nogil=True)
@@ -130,3 +131,25 @@ def distribute_frames(g: np.ndarray, J: np.ndarray, active: np.ndarray, edges: n
         for j in range(m):
             ck[j] = max(ck[j], 0.0)
     return c, unsettled
+
+
+@njit(cache=True, nogil=True)
+def edge_forces(c: np.ndarray, edges: np.ndarray, out: np.ndarray) -> None:
+    """``f_p = sum_e c_pe e_pe`` for four-edge pyramids, as NumPy's ``(c (1, 4)) @ (edges (4, 3))`` rounds it.
+
+    NumPy calls BLAS ``dgemv`` per point; OpenBLAS's kernel sums the four products of each
+    component in pairs, ``(0 + fma(c_0, e_0, c_1 e_1)) + fma(c_2, e_2, c_3 e_3)`` (tested bit for bit).
+
+    Args:
+        c: (F, P * 4) edge coefficients.
+        edges: (F, P, 4, 3) pyramid edges.
+        out: (F, P, 3) written, N.
+    """
+    F, P = edges.shape[0], edges.shape[1]
+    for f in range(F):
+        for p in range(P):
+            b = 4 * p
+            for d in range(3):
+                left = fma(c[f, b], edges[f, p, 0, d], c[f, b + 1] * edges[f, p, 1, d])
+                right = fma(c[f, b + 2], edges[f, p, 2, d], c[f, b + 3] * edges[f, p, 3, d])
+                out[f, p, d] = (0.0 + left) + right

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from modan_usd.errors import InputError
-from modan_usd.solvers.motion.distribution_kernel import distribute_frames
+from modan_usd.solvers.motion.distribution_kernel import distribute_frames, edge_forces
 from modan_usd.solvers.motion.nnls import nnls_rows
 from modan_usd.solvers.motion.packing import packed_order, take
 
@@ -142,6 +142,16 @@ def _generalized(Jc: np.ndarray, forces: np.ndarray) -> np.ndarray:
     """``sum_p J_p^T f_p``: (F, P, 3, nv) and (F, P, 3) to (F, nv)."""
     F, P, _, nv = Jc.shape
     return (forces.reshape(F, 1, 3 * P) @ Jc.reshape(F, 3 * P, nv))[:, 0]
+
+
+def _forces(c: np.ndarray, edge_dirs: np.ndarray) -> np.ndarray:
+    """(F, P, 3) ``f_p = sum_e c_pe e_pe`` from (F, P E) ``c``: ``(c (1, E)) @ (edges (E, 3))`` per point."""
+    F, P, E = edge_dirs.shape[:3]
+    if E != 4:
+        return (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
+    out = np.empty((F, P, 3))
+    edge_forces(np.ascontiguousarray(c, dtype=float), np.ascontiguousarray(edge_dirs, dtype=float), out)
+    return out
 
 
 def root_weights(settings: DistributionSettings) -> np.ndarray:
@@ -309,10 +319,10 @@ def _distribute_compiled(g: np.ndarray, Jc: np.ndarray, active: np.ndarray, edge
         c[redo] = 0.0
         free[redo] = again.free_sets
         fallbacks = again.fallbacks
-        forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
+        forces = _forces(c, edge_dirs)
         forces[redo] = again.forces_N
     else:
-        forces = (c.reshape(F, P, 1, E) @ edge_dirs)[:, :, 0]
+        forces = _forces(c, edge_dirs)
     generalized = _generalized(Jc, forces)
     return Distribution(forces, generalized, g - generalized, free & allowed, root_columns, Jc, edge_dirs, root_v,
                         fallbacks)

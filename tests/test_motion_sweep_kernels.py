@@ -11,7 +11,12 @@ from modan_usd.solvers.motion.contacts import foot_contact_points
 from modan_usd.solvers.motion.dynamics import DynamicsWorkspace, root_wrench_world
 from modan_usd.solvers.motion.rotations import cross
 from modan_usd.solvers.motion.small_products import gemv_row
-from modan_usd.solvers.motion.sweep_kernels import copy_frames, root_com
+from modan_usd.solvers.motion.sweep_kernels import (
+    copy_frames,
+    quaternion_matrices,
+    root_com,
+    rotated_quaternion_matrices,
+)
 
 
 def _rotations(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -79,3 +84,12 @@ def test_copy_frames_copies_the_given_frames_only():
     copy_frames(src.reshape(7, -1), dst.reshape(7, -1), frames)
     assert np.array_equal(dst[frames], src[frames])
     assert not dst[[0, 2, 4, 5]].any()
+
+
+def test_rotated_quaternion_matrices_are_numpys_product():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 21, 300):
+        T = _rotations(rng, 1)[0] if n != 2 else rng.normal(size=(3, 3))
+        quat = rng.normal(size=(n, 4))
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        assert np.array_equal(rotated_quaternion_matrices(T, quat), T @ quaternion_matrices(quat))

@@ -41,9 +41,9 @@ from modan_usd.solvers.motion.rotations import skew
 from modan_usd.solvers.motion.sweep_kernels import (
     contact_points,
     copy_frames,
-    quaternion_matrices,
     root_com,
     root_wrench,
+    rotated_quaternion_matrices,
 )
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
@@ -312,7 +312,7 @@ class DynamicsWorkspace:
         link = self.kin.character.links[0]
         T_rest = link.T_parent_joint
         if link.joint_type == "free":
-            R = T_rest[:3, :3] @ quaternion_matrices(np.ascontiguousarray(Q[:, 3:7]))
+            R = rotated_quaternion_matrices(np.ascontiguousarray(T_rest[:3, :3]), np.ascontiguousarray(Q[:, 3:7]))
             return R, T_rest[:3, 3] + Q[:, 0:3] @ T_rest[:3, :3].T
         F = Q.shape[0]
         R, p = np.empty((F, 3, 3)), np.empty((F, 3))

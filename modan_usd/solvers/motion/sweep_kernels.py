@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from modan_usd.solvers.motion.small_products import gemv_row
+from modan_usd.solvers.motion.small_products import fma, gemv_row
 
 
 @njit(cache=True, nogil=True)
@@ -73,6 +73,21 @@ def quaternion_matrices(quat: np.ndarray) -> np.ndarray:
         R[b, 2, 1] = 2.0 * (y * z + x * w)
         R[b, 2, 2] = 1.0 - 2.0 * (x * x + y * y)
     return R
+
+
+@njit(cache=True, nogil=True)
+def rotated_quaternion_matrices(T: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) ``T R(q)`` for a (3, 3) ``T`` and (n, 4) unit quaternions, as ``T @ quaternion_matrices(quat)``.
+
+    Each entry ``fma(T_i2, R_2j, fma(T_i1, R_1j, T_i0 R_0j))``: NumPy's ``dgemm`` of 3 x 3 blocks (tested bit for bit).
+    """
+    R = quaternion_matrices(quat)
+    out = np.empty_like(R)
+    for b in range(R.shape[0]):
+        for i in range(3):
+            for j in range(3):
+                out[b, i, j] = fma(T[i, 2], R[b, 2, j], fma(T[i, 1], R[b, 1, j], T[i, 0] * R[b, 0, j]))
+    return out
 
 
 @njit(cache=True, nogil=True)

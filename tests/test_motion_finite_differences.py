@@ -11,7 +11,12 @@ from motions import humanoid
 from scipy.spatial.transform import Rotation
 
 from modan_usd.errors import InputError
-from modan_usd.solvers.motion.finite_differences import motion_derivatives, point_derivatives, velocities_accelerations
+from modan_usd.solvers.motion.finite_differences import (
+    differences_from_steps,
+    motion_derivatives,
+    point_derivatives,
+    velocities_accelerations,
+)
 from modan_usd.solvers.motion.layout import joint_layout
 
 FPS = 60.0
@@ -145,3 +150,18 @@ def test_too_few_frames_and_bad_fps(kin):
         velocities_accelerations(kin, kin.neutral()[None], 30.0)
     with pytest.raises(InputError, match="fps"):
         velocities_accelerations(kin, np.tile(kin.neutral(), (3, 1)), 0.0)
+
+
+@pytest.mark.parametrize("frames", [3, 4, 30])
+def test_compiled_differences_are_the_numpy_expressions_bit_for_bit(frames):
+    rng = np.random.default_rng(frames)
+    D = rng.normal(size=(frames - 1, 7)) * 10.0 ** rng.uniform(-6, 1, size=(frames - 1, 7))
+    for fps in (30.0, np.float64(24.0), 29.97):
+        V, A = differences_from_steps(D, fps)
+        V_ref = np.empty_like(V)
+        V_ref[0], V_ref[-1] = D[0] * fps, D[-1] * fps
+        V_ref[1:-1] = 0.5 * fps * (D[:-1] + D[1:])
+        A_ref = np.zeros_like(A)
+        A_ref[1:-1] = (D[1:] - D[:-1]) * fps * fps
+        A_ref[0], A_ref[-1] = A_ref[1], A_ref[-2]
+        assert np.array_equal(V, V_ref) and np.array_equal(A, A_ref)

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 from scipy.spatial.transform import Rotation
 
 from modan_usd.character.pinocchio_model import KinematicModel
@@ -87,9 +88,28 @@ def velocities_accelerations(kin: KinematicModel, Q: np.ndarray, fps: float) -> 
     return differences_from_steps(tangent_steps(kin, Q), fps)
 
 
+@njit(cache=True, nogil=True)
+def _differences(D: np.ndarray, fps: float, V: np.ndarray, A: np.ndarray) -> None:
+    """:func:`differences_from_steps` of (F - 1, n) steps into (F, n) ``V, A`` (F >= 3), in the NumPy order."""
+    F, n = V.shape
+    half = 0.5 * fps
+    for j in range(n):
+        V[0, j], V[F - 1, j] = D[0, j] * fps, D[F - 2, j] * fps
+    for i in range(1, F - 1):
+        for j in range(n):
+            V[i, j] = half * (D[i - 1, j] + D[i, j])
+            A[i, j] = (D[i, j] - D[i - 1, j]) * fps * fps
+    for j in range(n):
+        A[0, j], A[F - 1, j] = A[1, j], A[F - 2, j]
+
+
 def differences_from_steps(D: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """Velocities and accelerations from (F - 1, ...) steps along the first axis (module docstring rules)."""
     F = D.shape[0] + 1
+    if D.ndim == 2 and F >= 3 and D.dtype == np.float64:  # one compiled pass
+        V, A = np.empty((F, D.shape[1])), np.empty((F, D.shape[1]))
+        _differences(np.ascontiguousarray(D), float(fps), V, A)
+        return V, A
     V = np.empty((F,) + D.shape[1:])
     V[0], V[-1] = D[0] * fps, D[-1] * fps
     V[1:-1] = 0.5 * fps * (D[:-1] + D[1:])

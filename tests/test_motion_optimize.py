@@ -33,11 +33,7 @@ MOTIONS = ("vertical_jump", "walk", "stand_up", "backflip")
 FLIGHT = ("vertical_jump", "backflip")
 
 # measured on this machine with the default settings; see docs/motion.md ("Results")
-KNOWN = {
-    ("backflip", "keep", "torque"): "backflip: 13 (frame, joint) torques over their limits by up to 5.6 %, all on "
-                                    "joints no contact acts on (lumbar spine in the push, at take-off, in flight and "
-                                    "at the landing; the shoulders at take-off)",
-}
+KNOWN: dict[tuple[str, str, str], str] = {}  # (motion, keys, result) -> the measured shortfall
 
 
 @cache
@@ -89,7 +85,7 @@ def test_no_torque_above_its_limit(request, name):
 def test_joints_the_contacts_can_relieve_end_within_their_limits(keys):
     """The backflip's take-off asks for more moment than the balls of the feet give: only the toe tips can, and
     the limit rows' aims go below zero until the toes are on their 28 N m (they were 60 % over with the aims
-    held at zero or above); the root residual takes the rest. What stays over is on joints no contact acts on."""
+    held at zero or above); the root residual takes the rest. No over-limit joint is one a contact acts on."""
     from modan_usd.solvers.motion.evaluation import Evaluator
     from modan_usd.solvers.motion.layout import joint_layout
 
@@ -101,7 +97,8 @@ def test_joints_the_contacts_can_relieve_end_within_their_limits(keys):
     assert len(toes) == 2
     limit = layout.torque_limit_nm[toes]
     assert (np.abs(ev.tau_wanted[:, toes]) <= limit * (1 + 1e-4)).all()
-    assert np.isclose(np.abs(ev.tau_wanted[24, toes]), limit, rtol=1e-3).all()  # the take-off key: on the limit
+    if keys == "keep":  # the held take-off key: on the limit (replaced, the torque-limit repair moves it)
+        assert np.isclose(np.abs(ev.tau_wanted[24, toes]), limit, rtol=1e-3).all()
     over = np.abs(ev.tau_wanted[:, layout.actuated_v]) > layout.torque_limit_nm[layout.actuated_v] * (1 + 1e-4)
     moved_by_contacts = np.abs(ev.distribution.generalized_N[:, layout.actuated_v]) > 1e-6
     assert not (over & moved_by_contacts).any()

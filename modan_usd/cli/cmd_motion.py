@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -149,6 +150,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         "status": result.status.value, "message": result.message, "iterations": len(result.iterations),
         "metrics_before": before.as_dict(), "metrics_after": after.as_dict(),
         "infeasible_frames": list(result.infeasible_frames), "layer": None,
+        "limit_repair": [asdict(record) for record in result.repairs],
         "contacts": result.contacts.describe(motion.times_s),
     }
     edit = open_edit_stage(args.stage, args.layer)

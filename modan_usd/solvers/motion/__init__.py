@@ -31,6 +31,7 @@ from modan_usd.solvers.motion.geometric import (
     link_poses,
 )
 from modan_usd.solvers.motion.keyframes import Keyframes, Motion
+from modan_usd.solvers.motion.limit_repair import RepairRecord, RepairSettings
 from modan_usd.solvers.motion.metrics import METRIC_KEYS, MotionMetrics, compute_metrics
 from modan_usd.solvers.motion.optimize import KEY_MODES, OptimizeOptions, optimize_motion
 from modan_usd.solvers.motion.report import IterationRecord, OptimizeResult, OptimizeStatus
@@ -49,6 +50,8 @@ __all__ = [
     "OptimizeOptions",
     "OptimizeResult",
     "OptimizeStatus",
+    "RepairRecord",
+    "RepairSettings",
     "compute_metrics",
     "configurations_from_link_poses",
     "contact_positions",

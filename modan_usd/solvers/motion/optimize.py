@@ -47,6 +47,7 @@ from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.blas import single_blas_thread
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.keyframes import Motion
+from modan_usd.solvers.motion.limit_repair import free_joint_excess
 from modan_usd.solvers.motion.options import KEY_MODES, OptimizeOptions, check_options
 from modan_usd.solvers.motion.relaxation import Relaxation, merit
 from modan_usd.solvers.motion.report import IterationRecord, OptimizeResult, OptimizeStatus
@@ -103,8 +104,13 @@ def _optimize(kin: KinematicModel, motion: Motion, contacts: ContactSchedule | N
     if settled:
         status = OptimizeStatus.INFEASIBLE if infeasible else OptimizeStatus.CONVERGED
     message = _message(status, len(log), res, infeasible)
+    if run.repairs:
+        first, last = run.repairs[0], run.repairs[-1]
+        left = int(np.count_nonzero(free_joint_excess(run, ev)))
+        message += (f"; torque-limit repair: {first.violations} -> {left} (frame, joint) pairs over the limit "
+                    f"in {len(run.repairs)} rounds" + ("" if last.damping > 0.0 or left == 0 else ", then stuck"))
     return OptimizeResult(motion.with_Q(run.Q), status, message, tuple(log), run.schedule, ev.tau,
-                          ev.distribution.forces_N, res, infeasible)
+                          ev.distribution.forces_N, res, infeasible, run.repairs)
 
 
 def frame_ranges(frames: tuple[int, ...] | list[int]) -> str:

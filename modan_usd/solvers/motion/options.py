@@ -11,6 +11,7 @@ from modan_usd.errors import InputError
 from modan_usd.solvers.motion.correction import DYNAMICS_MODES
 from modan_usd.solvers.motion.friction import DistributionSettings
 from modan_usd.solvers.motion.keyframes import Motion
+from modan_usd.solvers.motion.limit_repair import RepairSettings
 
 KEY_MODES: tuple[str, ...] = ("keep", "replace")
 
@@ -45,6 +46,7 @@ class OptimizeOptions:
         line_search_steps: Most halvings of a step that does not lower the merit.
         contact_tolerance_m: Contact error the final polish aims for, m.
         polish_steps: Most projection-and-clamp steps of the final polish.
+        limit_repair: The torque-limit repair after the passes (see :mod:`.limit_repair`).
     """
 
     relaxation: float | None = None
@@ -66,6 +68,7 @@ class OptimizeOptions:
     line_search_steps: int = 4
     contact_tolerance_m: float = 1e-5
     polish_steps: int = 5
+    limit_repair: RepairSettings = field(default_factory=RepairSettings)
 
 
 def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions) -> tuple[float, float]:

@@ -23,6 +23,7 @@ from modan_usd.solvers.motion.friction import edge_columns
 from modan_usd.solvers.motion.integration import HeldIntegrator
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
+from modan_usd.solvers.motion.limit_repair import free_joint_excess, repair_torque_limits
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order
@@ -139,6 +140,7 @@ class Relaxation:
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
         self.phi = merit(self.ev, self.ell, options.excess_weight)
         self.damping = 1.0  # multiplies the root step's proximity: Levenberg-Marquardt on passes that fail
+        self.repairs = ()  # the torque-limit repair's rounds (see :mod:`.limit_repair`), filled by finish
         self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial
 
     # ----------------------------------------------------------------- the unrelaxed correction
@@ -353,8 +355,11 @@ class Relaxation:
         return best[1]
 
     def finish(self) -> Evaluation:
-        """Polish the current motion and evaluate it."""
+        """Polish the current motion, repair the torque limits no contact can relieve, and evaluate it."""
         self.Q = self.polish(self.Q, lock=True)
         self.final_evaluator._free = self.evaluator._free
         self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
+        if self.options.limit_repair.enabled and free_joint_excess(self, self.ev).any():
+            self.Q, self.repairs = repair_torque_limits(self, self.Q, self.options.limit_repair)
+            self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
         return self.ev

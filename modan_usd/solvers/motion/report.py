@@ -9,6 +9,7 @@ import numpy as np
 
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.keyframes import Motion
+from modan_usd.solvers.motion.limit_repair import RepairRecord
 
 
 class OptimizeStatus(Enum):
@@ -63,6 +64,7 @@ class OptimizeResult:
         contact_forces_N: (F, P, 3) contact force of each point, world axes, N.
         root_residual: (F, 6) root residual wrench, world axes: force (N), torque about the CoM (N m).
         infeasible_frames: Frames whose residual exceeds the tolerance at the end.
+        repairs: The torque-limit repair's rounds after the passes (empty when it did not run).
     """
 
     motion: Motion
@@ -74,6 +76,7 @@ class OptimizeResult:
     contact_forces_N: np.ndarray
     root_residual: np.ndarray
     infeasible_frames: tuple[int, ...]
+    repairs: tuple[RepairRecord, ...] = ()
 
     @property
     def converged(self) -> bool:

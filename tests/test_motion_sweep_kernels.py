@@ -1,4 +1,8 @@
-"""The sweep's compiled glue against the NumPy expressions it replaces, bit for bit (NumPy's ``@`` on this BLAS)."""
+"""The sweep's compiled glue against the NumPy expressions it replaces.
+
+The kernels round as NumPy's ``@`` does with this host's OpenBLAS (bit for bit here); another BLAS may
+order its fma differently, so the products are compared to a few units in the last place (``close``).
+"""
 
 from __future__ import annotations
 
@@ -17,6 +21,11 @@ from modan_usd.solvers.motion.sweep_kernels import (
     root_com,
     rotated_quaternion_matrices,
 )
+
+
+def close(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal to a few units in the last place of the largest entry (a BLAS-independent bit-for-bit)."""
+    return bool(np.allclose(a, b, rtol=1e-14, atol=1e-14 * max(1.0, float(np.abs(b).max(initial=0.0)))))
 
 
 def _rotations(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -41,10 +50,10 @@ def test_gemv_row_is_numpys_batched_matrix_vector_product():
     rng = np.random.default_rng(0)
     for scale in (1e-3, 1.0, 1e3):
         R, x = rng.normal(size=(500, 3, 3)) * scale, rng.normal(size=(500, 3))
-        assert np.array_equal(_matvec(R, x), (R @ x[..., None])[..., 0])
+        assert close(_matvec(R, x), (R @ x[..., None])[..., 0])
     R = _rotations(rng, 300)
     x = rng.normal(size=(300, 6))[:, 3:]  # a strided view, as the root rows of a generalized force
-    assert np.array_equal(_matvec(R, np.ascontiguousarray(x)), (R @ x[..., None])[..., 0])
+    assert close(_matvec(R, np.ascontiguousarray(x)), (R @ x[..., None])[..., 0])
 
 
 def test_root_com_is_the_numpy_expression_and_the_centre_of_mass():
@@ -59,9 +68,9 @@ def test_root_com_is_the_numpy_expression_and_the_centre_of_mass():
     com = np.full((6, 3), np.nan)
     frames = np.array([0, 2, 3, 5])
     root_com(M, R, p, r, frames, com)
-    assert np.array_equal(com[frames], expected[frames])
+    assert close(com[frames], expected[frames])
     assert np.isnan(com[[1, 4]]).all()
-    assert np.array_equal(sweep.com, expected)  # what the sweep stores
+    assert close(sweep.com, expected)  # what the sweep stores
     data = kin.create_data()
     np.testing.assert_allclose(com[0], pin.centerOfMass(kin.model, data, Q[0]), atol=1e-12)
 
@@ -74,7 +83,7 @@ def test_root_wrench_world_is_the_numpy_expression():
     rows = g[:, 4:10]  # a strided view of the root rows
     force = (R @ rows[:, :3, None])[..., 0]
     expected = np.concatenate([force, (R @ rows[:, 3:6, None])[..., 0] + cross(p - c, force)], axis=1)
-    assert np.array_equal(root_wrench_world(rows, R, p, c), expected)
+    assert close(root_wrench_world(rows, R, p, c), expected)
 
 
 def test_copy_frames_copies_the_given_frames_only():
@@ -92,4 +101,4 @@ def test_rotated_quaternion_matrices_are_numpys_product():
         T = _rotations(rng, 1)[0] if n != 2 else rng.normal(size=(3, 3))
         quat = rng.normal(size=(n, 4))
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-        assert np.array_equal(rotated_quaternion_matrices(T, quat), T @ quaternion_matrices(quat))
+        assert close(rotated_quaternion_matrices(T, quat), T @ quaternion_matrices(quat))

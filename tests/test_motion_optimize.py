@@ -21,6 +21,7 @@ from modan_usd.solvers.motion import (
     Motion,
     OptimizeOptions,
     OptimizeStatus,
+    RepairSettings,
     compute_metrics,
     detect_contacts_at_keys,
     foot_contact_points,
@@ -218,6 +219,9 @@ def test_contacts_that_cannot_hold_the_motion_are_reported():
     (OptimizeOptions(keys="merge"), "key modes are: keep, replace"),
     (OptimizeOptions(max_iter=0), "max_iter 0 must be >= 1"),
     (OptimizeOptions(dynamics="magic"), "modes are: hybrid, forward"),
+    (OptimizeOptions(limit_repair=RepairSettings(window=0)), "limit_repair: window >= 1"),
+    (OptimizeOptions(limit_repair=RepairSettings(margin=1.0)), "limit_repair: margin 1 must be in [0, 1)"),
+    (OptimizeOptions(limit_repair=RepairSettings(fd_step=0.0)), "fd_step 0 > 0"),
 ])
 def test_bad_options_are_one_line_errors(options, message):
     kin = motions.humanoid()

@@ -94,6 +94,15 @@ def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions)
         raise InputError(f"max_step {options.max_step:g} must be > 0")
     if options.held_weight < 0.0:
         raise InputError(f"held_weight {options.held_weight:g} must be >= 0")
+    repair = options.limit_repair
+    if repair.window < 1 or repair.max_span < 3 or repair.max_rounds < 0 or repair.attempts < 1 \
+            or repair.clamp_sweeps < 0 or repair.patience < 1:
+        raise InputError("limit_repair: window >= 1, max_span >= 3, max_rounds >= 0, attempts >= 1, "
+                         "clamp_sweeps >= 0 and patience >= 1 are needed")
+    if not (0.0 <= repair.margin < 1.0 and repair.excess_weight > 0.0 and repair.fd_step > 0.0
+            and repair.guard >= 0.0):
+        raise InputError(f"limit_repair: margin {repair.margin:g} must be in [0, 1), excess_weight "
+                         f"{repair.excess_weight:g} and fd_step {repair.fd_step:g} > 0, guard {repair.guard:g} >= 0")
     if motion.n_frames < 3:
         raise InputError(f"optimization needs at least 3 frames; got {motion.n_frames}")
     return k, eps

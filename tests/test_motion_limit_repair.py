@@ -26,6 +26,11 @@ def test_the_repair_brings_the_backflip_within_its_limits(keys):
     assert all(b.merit < a.merit for a, b in zip(log, log[1:], strict=False))  # every kept round lowers it
     assert all(r.damping > 0.0 for r in log)  # it ended because nothing was left over, not stuck
     assert "torque-limit repair" in result.message
+    # the guard: a kept round raises the final residual's (weighted) sum of squares by at most 5 %
+    w2 = 1.0 / OptimizeOptions().distribution.length_scale_m ** 2
+    sq = [r.residual_rms_force_N ** 2 + w2 * r.residual_rms_torque_Nm ** 2 for r in log]
+    assert all(b <= 1.05 * a * (1 + 1e-9) for a, b in zip(sq, sq[1:], strict=False))
+    assert after.root_force_rms_N ** 2 + w2 * after.root_torque_rms_Nm ** 2 <= 1.05 ** len(log) * sq[0]
 
 
 @pytest.mark.parametrize("name", ["vertical_jump", "walk", "stand_up"])

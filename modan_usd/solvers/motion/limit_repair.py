@@ -89,6 +89,8 @@ class RepairRecord:
         frames: Free frames the round may move.
         merit: The repair's merit before the round, N^2.
         damping: ``mu`` of the kept step (0: no step kept, the repair ended).
+        residual_rms_force_N: RMS over frames of the final distribution's root residual force, N.
+        residual_rms_torque_Nm: The same for its torque about the CoM, N m.
     """
 
     round: int
@@ -97,6 +99,8 @@ class RepairRecord:
     frames: int
     merit: float
     damping: float
+    residual_rms_force_N: float
+    residual_rms_torque_Nm: float
 
 
 def free_joint_excess(run: Relaxation, ev: Evaluation) -> np.ndarray:
@@ -313,8 +317,10 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray,
                         kept = mu
                         break
             mu *= 10.0
-        records.append(RepairRecord(rnd, count, float(excess.max()), int(frames.size),
-                                    merit, kept))
+        force = np.linalg.norm(final.root_residual[:, :3], axis=1)
+        torque = np.linalg.norm(final.root_residual[:, 3:], axis=1)
+        records.append(RepairRecord(rnd, count, float(excess.max()), int(frames.size), merit, kept,
+                                    float(np.sqrt(np.mean(force ** 2))), float(np.sqrt(np.mean(torque ** 2)))))
         if kept == 0.0:
             break
         Q, merit, mu = trial, phi, max(mu / 3.0, 1e-6)

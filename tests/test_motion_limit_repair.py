@@ -76,3 +76,11 @@ def test_the_excess_counts_only_joints_no_contact_acts_on():
     assert not excess.any()  # after the repair
     moved = np.abs(ev.distribution.generalized_N) > 1e-6
     assert moved[24].any() and not moved[30].any()  # a stance frame and a flight frame
+
+
+def test_progress_receives_the_passes_then_the_repair_rounds():
+    kin, motion, schedule, _, result, _ = case("backflip", "replace")
+    seen: list = []
+    again = optimize_motion(kin, motion, schedule, OptimizeOptions(keys="replace"), progress=seen.append)
+    assert seen == [*again.iterations, *again.repairs]
+    assert again.repairs == result.repairs  # the same run, record for record

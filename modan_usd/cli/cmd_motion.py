@@ -144,7 +144,7 @@ def run_optimize(args: argparse.Namespace) -> int:
     before = compute_metrics(kin, motion, contacts, reference=keys)
     with tqdm(total=args.max_iter, desc="optimize", unit="pass", file=__import__("sys").stderr,
               disable=args.json, leave=False) as bar:
-        result = optimize_motion(kin, motion, contacts, options, progress=lambda record: bar.update(1))
+        result = optimize_motion(kin, motion, contacts, options, progress=lambda record: _advance(bar, record))
     after = compute_metrics(kin, result.motion, result.contacts, reference=keys)
     payload: dict[str, Any] = {
         "status": result.status.value, "message": result.message, "iterations": len(result.iterations),
@@ -170,6 +170,17 @@ def run_optimize(args: argparse.Namespace) -> int:
     lines.append(f"wrote {payload['layer']} and {report_path}")
     emit(args, payload, "\n".join(lines))
     return 0 if result.converged else EXIT_FAILED
+
+
+def _advance(bar: Any, record: Any) -> None:
+    """One pass, or one round of the torque-limit repair (the bar then counts those)."""
+    from modan_usd.solvers.motion import RepairRecord
+
+    if isinstance(record, RepairRecord) and record.round == 1:
+        bar.reset(total=None)
+        bar.set_description("optimize: torque-limit repair")
+        bar.unit = "round"
+    bar.update(1)
 
 
 def _plot(path: Path, motion: Any, result: Any) -> str | None:

@@ -33,6 +33,7 @@ no fewer violations, or after ``max_rounds`` rounds. Held frames never move, so 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
@@ -256,14 +257,16 @@ def _step(H: np.ndarray, g: np.ndarray, C: np.ndarray, d: np.ndarray) -> np.ndar
         return scipy.linalg.solve(K, np.concatenate([g, d]), assume_a="sym")[:n]
 
 
-def repair_torque_limits(run: Relaxation, Q: np.ndarray,
-                         settings: RepairSettings | None = None) -> tuple[np.ndarray, tuple[RepairRecord, ...]]:
+def repair_torque_limits(run: Relaxation, Q: np.ndarray, settings: RepairSettings | None = None,
+                         progress: Callable[[RepairRecord], None] | None = None
+                         ) -> tuple[np.ndarray, tuple[RepairRecord, ...]]:
     """Bring the joints no contact acts on within their torque limits (see the module docstring).
 
     Args:
         run: The finished optimization (its evaluators, schedule, targets and held frames).
         Q: (F, nq) its polished motion.
         settings: Settings.
+        progress: Called with every round record as it is made.
 
     Returns:
         The repaired motion (``Q`` itself when nothing was over or no step helped) and the round log.
@@ -321,6 +324,8 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray,
         torque = np.linalg.norm(final.root_residual[:, 3:], axis=1)
         records.append(RepairRecord(rnd, count, float(excess.max()), int(frames.size), merit, kept,
                                     float(np.sqrt(np.mean(force ** 2))), float(np.sqrt(np.mean(torque ** 2)))))
+        if progress is not None:
+            progress(records[-1])
         if kept == 0.0:
             break
         Q, merit, mu = trial, phi, max(mu / 3.0, 1e-6)

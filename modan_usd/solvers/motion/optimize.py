@@ -47,7 +47,7 @@ from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.blas import single_blas_thread
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.keyframes import Motion
-from modan_usd.solvers.motion.limit_repair import free_joint_excess
+from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_excess
 from modan_usd.solvers.motion.options import KEY_MODES, OptimizeOptions, check_options
 from modan_usd.solvers.motion.relaxation import Relaxation, merit
 from modan_usd.solvers.motion.report import IterationRecord, OptimizeResult, OptimizeStatus
@@ -57,7 +57,7 @@ __all__ = ["KEY_MODES", "OptimizeOptions", "merit", "optimize_motion"]
 
 def optimize_motion(kin: KinematicModel, motion: Motion, contacts: ContactSchedule | None = None,
                     options: OptimizeOptions | None = None,
-                    progress: Callable[[IterationRecord], None] | None = None) -> OptimizeResult:
+                    progress: Callable[[IterationRecord | RepairRecord], None] | None = None) -> OptimizeResult:
     """Make a motion dynamically consistent by the relaxed ID/FD iteration (see the module docstring).
 
     Args:
@@ -65,7 +65,8 @@ def optimize_motion(kin: KinematicModel, motion: Motion, contacts: ContactSchedu
         motion: The motion to optimize (e.g. an interpolation of keys).
         contacts: The contact schedule; default: detected on ``motion`` (at its keys when it has two or more).
         options: Settings.
-        progress: Called with every iteration record as it is made.
+        progress: Called with every iteration record as it is made, then with every round record of the
+            torque-limit repair (:class:`.limit_repair.RepairRecord`) if it runs.
 
     Returns:
         The result: motion, status, iteration log, torques, contact forces, root residual.
@@ -81,7 +82,8 @@ def optimize_motion(kin: KinematicModel, motion: Motion, contacts: ContactSchedu
 
 
 def _optimize(kin: KinematicModel, motion: Motion, contacts: ContactSchedule | None, options: OptimizeOptions,
-              progress: Callable[[IterationRecord], None] | None, k: float, eps: float) -> OptimizeResult:
+              progress: Callable[[IterationRecord | RepairRecord], None] | None, k: float,
+              eps: float) -> OptimizeResult:
     run = Relaxation(kin, motion, contacts, options, k)
     log: list[IterationRecord] = []
     status, settled = OptimizeStatus.ITERATION_LIMIT, False
@@ -97,7 +99,7 @@ def _optimize(kin: KinematicModel, motion: Motion, contacts: ContactSchedule | N
         if outcome.settled:
             settled = True
             break
-    ev = run.finish()
+    ev = run.finish(progress)
     res = ev.root_residual
     bad = (np.linalg.norm(res[:, :3], axis=1) > run.tol_f) | (np.linalg.norm(res[:, 3:], axis=1) > run.tol_t)
     infeasible = tuple(int(i) for i in np.flatnonzero(bad))

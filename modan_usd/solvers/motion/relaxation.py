@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,7 +24,7 @@ from modan_usd.solvers.motion.friction import edge_columns
 from modan_usd.solvers.motion.integration import HeldIntegrator
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
-from modan_usd.solvers.motion.limit_repair import free_joint_excess, repair_torque_limits
+from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_excess, repair_torque_limits
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order
@@ -354,12 +355,16 @@ class Relaxation:
         self.locked = np.zeros_like(locked)
         return best[1]
 
-    def finish(self) -> Evaluation:
-        """Polish the current motion, repair the torque limits no contact can relieve, and evaluate it."""
+    def finish(self, progress: Callable[[RepairRecord], None] | None = None) -> Evaluation:
+        """Polish the current motion, repair the torque limits no contact can relieve, and evaluate it.
+
+        Args:
+            progress: Called with every round record of the repair as it is made.
+        """
         self.Q = self.polish(self.Q, lock=True)
         self.final_evaluator._free = self.evaluator._free
         self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
         if self.options.limit_repair.enabled and free_joint_excess(self, self.ev).any():
-            self.Q, self.repairs = repair_torque_limits(self, self.Q, self.options.limit_repair)
+            self.Q, self.repairs = repair_torque_limits(self, self.Q, self.options.limit_repair, progress)
             self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
         return self.ev

@@ -177,7 +177,8 @@ def _advance(bar: Any, record: Any) -> None:
     from modan_usd.solvers.motion import RepairRecord
 
     if isinstance(record, RepairRecord) and record.round == 1:
-        bar.reset(total=None)
+        bar.reset()
+        bar.total = None  # rounds until nothing is over: not known ahead
         bar.set_description("optimize: torque-limit repair")
         bar.unit = "round"
     bar.update(1)

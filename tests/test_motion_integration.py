@@ -79,6 +79,18 @@ def test_root_step_is_the_block_least_squares(F):
     np.testing.assert_allclose(u.ravel(), ref, atol=1e-7 * max(1.0, np.abs(ref).max()))
 
 
+
+def _reference_rhs(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The stencil sums ``D2^T (w x)`` as NumPy's ``np.add.at`` and slice updates compute them."""
+    F = x.shape[0]
+    wr = np.zeros_like(x)
+    np.add.at(wr, np.clip(np.arange(F), 1, F - 2), weights[:, None] * x)
+    rhs = np.zeros_like(wr)
+    rhs[:-2] += wr[1:-1]
+    rhs[1:-1] -= 2.0 * wr[1:-1]
+    rhs[2:] += wr[1:-1]
+    return rhs
+
 def test_repeated_solves_equal_a_fresh_integrators_bit_for_bit():
     """The band kept for the last weights and the stencil sums (np.add.at's order) change no bit."""
     rng = np.random.default_rng(7)
@@ -92,12 +104,7 @@ def test_repeated_solves_equal_a_fresh_integrators_bit_for_bit():
             fresh = HeldIntegrator(held).solve(x, weights)
             assert np.array_equal(reused.solve(x, weights), fresh)
             # the reference stencil sums
-            wr = np.zeros_like(x)
-            np.add.at(wr, np.clip(np.arange(F), 1, F - 2), weights[:, None] * x)
-            rhs = np.zeros_like(wr)
-            rhs[:-2] += wr[1:-1]
-            rhs[1:-1] -= 2.0 * wr[1:-1]
-            rhs[2:] += wr[1:-1]
+            rhs = _reference_rhs(x, weights)
             expected = np.zeros_like(x)
             expected[reused.free] = solve_banded_spd(reused._band(weights), rhs[reused.free])
             assert np.array_equal(fresh, expected)
@@ -114,12 +121,7 @@ def test_stencil_rhs_is_the_slice_updates_bit_for_bit():
         weights = np.where(held, rng.random(F), 1.0)
         x = rng.normal(size=(F, 7))
         x[rng.random(x.shape) < 0.3] = -0.0
-        wr = np.zeros_like(x)
-        np.add.at(wr, np.clip(np.arange(F), 1, F - 2), weights[:, None] * x)
-        rhs = np.zeros_like(wr)
-        rhs[:-2] += wr[1:-1]
-        rhs[1:-1] -= 2.0 * wr[1:-1]
-        rhs[2:] += wr[1:-1]
+        rhs = _reference_rhs(x, weights)
         out = np.empty((free.size, 7))
         stencil_rhs(x, weights, free, out)
         assert np.array_equal(out, rhs[free]) and np.array_equal(np.signbit(out), np.signbit(rhs[free]))

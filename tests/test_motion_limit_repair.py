@@ -67,15 +67,24 @@ def test_a_span_evaluates_its_inner_frames_as_the_whole_motion_does():
 
 
 def test_the_excess_counts_only_joints_no_contact_acts_on():
-    """At the backflip's take-off the toes are on their limit by the contacts' doing; the spine is not."""
+    """On the plain interpolation of the backflip both kinds are over their limits: the joints a contact
+    acts on (the distribution's) count zero, the others (lumbar spine, shoulders) their torque above the limit."""
     kin, motion, schedule, _, result, _ = case("backflip", "keep")
     run = Relaxation(kin, motion, schedule, OptimizeOptions(), 0.5)
-    ev = run.final_evaluator.evaluate(result.motion.Q, motion.fps, inertia=False)
-    excess = free_joint_excess(run, ev)
-    assert excess.shape == ev.tau_wanted.shape and (excess >= 0).all()
-    assert not excess.any()  # after the repair
+    ev = run.final_evaluator.evaluate(motion.Q, motion.fps, inertia=False)
+    layout = run.layout
+    act, limit = layout.actuated_v, layout.torque_limit_nm[layout.actuated_v]
+    over = np.zeros(ev.tau_wanted.shape, dtype=bool)
+    over[:, act] = np.abs(ev.tau_wanted[:, act]) > limit * (1 + 1e-4)
     moved = np.abs(ev.distribution.generalized_N) > 1e-6
-    assert moved[24].any() and not moved[30].any()  # a stance frame and a flight frame
+    assert (over & moved).any() and (over & ~moved).any()  # both kinds are there to tell apart
+    excess = free_joint_excess(run, ev)
+    assert not excess[moved].any()
+    expected = np.abs(ev.tau_wanted) - layout.torque_limit_nm
+    np.testing.assert_allclose(excess[over & ~moved], expected[over & ~moved])
+    assert not excess[~over].any()
+    # after the repair nothing is left over
+    assert not free_joint_excess(run, run.final_evaluator.evaluate(result.motion.Q, motion.fps, inertia=False)).any()
 
 
 def test_progress_receives_the_passes_then_the_repair_rounds():

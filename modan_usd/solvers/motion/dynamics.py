@@ -245,8 +245,8 @@ class DynamicsWorkspace:
             r = self._root_v
             if r >= 0:
                 root_com(M, buf.R_root, buf.p_root, r, fresh, buf.com)
-            else:  # no free root: the centre of mass in the root frame is not read off M (zero, as before)
-                buf.com[fresh] = buf.p_root[fresh] + (buf.R_root[fresh] @ np.zeros((fresh.size, 3, 1)))[..., 0]
+            else:  # no free root: the centre of mass is not read off M; the root origin stands for it
+                buf.com[fresh] = buf.p_root[fresh]
         pulled = np.flatnonzero(copied)
         if pulled.size:
             for name in _SlotBuffers.PER_Q:

@@ -211,9 +211,7 @@ def _rows(run: Relaxation, base: Evaluation, dr: np.ndarray, dtau: np.ndarray, s
     bound = np.zeros(nv)
     bound[act] = layout.torque_limit_nm[act] * (1.0 - settings.margin)
     tau = base.tau_wanted
-    rows = np.abs(tau) > bound
-    rows[:, ~np.isin(np.arange(nv), act)] = False
-    rows &= np.abs(base.distribution.generalized_N) <= 1e-6
+    rows = (np.abs(tau) > bound) & (bound > 0.0) & (np.abs(base.distribution.generalized_N) <= 1e-6)
     scale = settings.excess_weight / run.ell
     blocks, rhs = [], []
     r0 = base.root_residual * run.evaluator.weights
@@ -277,8 +275,8 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray, settings: RepairSetting
     records: list[RepairRecord] = []
     merit = repair_merit(run, run.evaluator.evaluate(Q, run.fps, inertia=False), settings)
     mu, fewest, since = 1e-3, np.inf, 0
+    final = run.final_evaluator.evaluate(Q, run.fps, inertia=False)
     for rnd in range(1, settings.max_rounds + 1):
-        final = run.final_evaluator.evaluate(Q, run.fps, inertia=False)
         excess = free_joint_excess(run, final)
         frames = np.flatnonzero(_window(run, excess, settings))
         count = int(np.count_nonzero(excess))
@@ -307,7 +305,8 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray, settings: RepairSetting
                 if not stopped.any():
                     break
                 locked |= stopped
-                E = np.eye(n)[locked]
+                E = np.zeros((int(locked.sum()), n))
+                E[np.arange(E.shape[0]), np.flatnonzero(locked)] = 1.0
                 x = _step(H, Atb, np.vstack([C, E]), np.concatenate([d, np.zeros(E.shape[0])]))
             dx = np.zeros((F, nv))
             dx[frames] = x.reshape(frames.size, nv)
@@ -315,7 +314,8 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray, settings: RepairSetting
             if np.all(np.isfinite(trial)):
                 phi = repair_merit(run, run.evaluator.evaluate(trial, run.fps, inertia=False), settings)
                 if phi < merit:
-                    residual = run.final_evaluator.evaluate(trial, run.fps, inertia=False).root_residual * weights
+                    judged = run.final_evaluator.evaluate(trial, run.fps, inertia=False)
+                    residual = judged.root_residual * weights
                     if float(np.sum(residual * residual)) <= (1.0 + settings.guard) * final_sq:
                         kept = mu
                         break
@@ -328,5 +328,5 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray, settings: RepairSetting
             progress(records[-1])
         if kept == 0.0:
             break
-        Q, merit, mu = trial, phi, max(mu / 3.0, 1e-6)
+        Q, merit, mu, final = trial, phi, max(mu / 3.0, 1e-6), judged  # the next round starts from its judgement
     return Q, tuple(records)

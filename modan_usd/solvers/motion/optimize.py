@@ -19,7 +19,9 @@ none with ``keys="replace"``). One pass, relaxation ``k`` (0 < k < 1):
 3. **Integration** (:mod:`.integration`, :mod:`.root_step`): the corrected
    accelerations become the unrelaxed position correction ``dx*`` (root rows
    in world axes), zero on held frames. ``C = sum_i ||dx*_i||^2`` (m^2 +
-   rad^2) is "the sum of squares of the corrections before relaxation".
+   rad^2) is "the sum of squares of the corrections before relaxation"
+   (without the segments the previous pass's line search dropped: no step
+   lowers their merit, so what they ask for cannot be taken).
 4. **Relaxation and constraints**: ``dx = k dx*`` (at most ``max_step`` per
    coordinate), plus the inertia-weighted projection that keeps planted
    points on their targets and ground points above the ground

@@ -141,6 +141,7 @@ class Relaxation:
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
         self.phi = merit(self.ev, self.ell, options.excess_weight)
         self.damping = 1.0  # multiplies the root step's proximity: Levenberg-Marquardt on passes that fail
+        self.stuck = np.zeros(F, dtype=bool)  # frames of the segments the last pass dropped (no factor helped)
         self.repairs = ()  # the torque-limit repair's rounds (see :mod:`.limit_repair`), filled by finish
         self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial
 
@@ -242,9 +243,13 @@ class Relaxation:
         opt, ev = self.options, self.ev
         projector = self._projector(ev.sweep, self.locked)
         dx_full = self.correction(ev, projector)
-        corr = float(np.sum(dx_full * dx_full))
-        if not np.isfinite(corr):
+        total = float(np.sum(dx_full * dx_full))
+        if not np.isfinite(total):
             return PassOutcome(None, diverged=True)
+        # a segment the last pass dropped is at a minimum of its window's merit along its correction:
+        # what it still asks for cannot be taken, so it does not hold the run open (it is still recorded)
+        corr = float(np.sum(dx_full[~self.stuck] ** 2)) if self.stuck.any() else total
+        self._stuck_sq = total - corr
         if corr < eps and self.damping == 1.0:  # a damped correction is small because it is damped
             return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
         # every segment of free frames backtracks on its own window of the merit (see :mod:`.line_search`)
@@ -283,7 +288,7 @@ class Relaxation:
             if phi_try < self.phi and (ok | search.dropped).all() and factors.any():
                 record = self._record(it, corr, float(factors[:, 0].max()) * self.k, projector.rows.worst_m)
                 self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
-                self.locked = clamped
+                self.locked, self.stuck = clamped, still
                 self.damping = max(1.0, self.damping / DAMPING_DOWN)
                 return PassOutcome(record)
             previous = search.at.copy()
@@ -303,7 +308,7 @@ class Relaxation:
                 if phi_try < self.phi:
                     record = self._record(it, corr, alpha * self.k, projector.rows.worst_m)
                     self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
-                    self.locked = clamped
+                    self.locked, self.stuck = clamped, np.zeros_like(self.stuck)
                     self.damping = max(1.0, self.damping / DAMPING_DOWN)
                     return PassOutcome(record)
             alpha *= 0.5
@@ -317,7 +322,8 @@ class Relaxation:
     def _record(self, it: int, corr: float, step: float, contact_error: float) -> IterationRecord:
         ev = self.ev
         return IterationRecord(it, corr, step, self.phi, _rms_norm(ev.root_residual[:, :3]),
-                               _rms_norm(ev.root_residual[:, 3:]), _rms_norm(ev.torque_excess), contact_error)
+                               _rms_norm(ev.root_residual[:, 3:]), _rms_norm(ev.torque_excess), contact_error,
+                               self._stuck_sq)
 
     # ----------------------------------------------------------------- contacts and the end
 

@@ -31,13 +31,16 @@ class IterationRecord:
 
     Attributes:
         iteration: 1-based pass number.
-        correction_sq: Sum of squares of the unrelaxed position correction (m^2 and rad^2).
+        correction_sq: Sum of squares of the unrelaxed position correction (m^2 and rad^2) over the frames the
+            pass may move: without the segments the previous pass dropped (``stuck_correction_sq``).
         step: Fraction of the unrelaxed correction applied (``k`` times the line-search factor; 0: rejected).
         merit: Merit before the pass (see :func:`modan_usd.solvers.motion.optimize.merit`), N^2.
         residual_rms_force_N: RMS over frames of the root residual force norm, N.
         residual_rms_torque_Nm: RMS over frames of the root residual torque norm (about the CoM), N m.
         torque_excess_rms_Nm: RMS over frames of the norm of the torque above the limits, N m.
         contact_error_m: Largest planted-contact or ground error before the pass's projection, m.
+        stuck_correction_sq: The same sum over the segments the previous pass dropped (no factor of their
+            step lowered their window's merit), which does not count towards epsilon.
     """
 
     iteration: int
@@ -48,6 +51,7 @@ class IterationRecord:
     residual_rms_torque_Nm: float
     torque_excess_rms_Nm: float
     contact_error_m: float
+    stuck_correction_sq: float = 0.0
 
 
 @dataclass(frozen=True, eq=False)

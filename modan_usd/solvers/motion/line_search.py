@@ -82,6 +82,19 @@ def _frame_merits(res: np.ndarray, excess: np.ndarray, l2: float, k2: float, out
         out[f] = (force + torque / l2) + _pairwise_sum(sq, nv) * k2
 
 
+@njit(cache=True, nogil=True)
+def _windows(m: np.ndarray, low: np.ndarray, high: np.ndarray, out: np.ndarray) -> None:
+    """``cs[high] - cs[low]`` with ``cs = concatenate([[0.0], cumsum(m)])`` (``cumsum`` adds in order)."""
+    cs = np.empty(m.size + 1)
+    cs[0] = 0.0
+    if m.size:
+        cs[1] = m[0]
+    for i in range(1, m.size):
+        cs[i + 1] = cs[i] + m[i]
+    for s in range(low.size):
+        out[s] = cs[high[s]] - cs[low[s]]
+
+
 @dataclass(frozen=True, eq=False)
 class Segments:
     """Runs of free frames that backtrack on their own.
@@ -102,9 +115,14 @@ class Segments:
         return int(self.low.size)
 
     def windows(self, m: np.ndarray) -> np.ndarray:
-        """(S,) sum of the frame merits ``m`` (F,) over each segment's window."""
-        cs = np.concatenate([[0.0], np.cumsum(m)])
-        return cs[self.high] - cs[self.low]
+        """(S,) sum of the frame merits ``m`` (F,) over each segment's window.
+
+        The differences of the running sum ``concatenate([[0], cumsum(m)])`` at the window ends, in one
+        compiled pass (:func:`_windows`, bit for bit that expression).
+        """
+        out = np.empty(self.low.size)
+        _windows(np.ascontiguousarray(m, dtype=float), self.low, self.high, out)
+        return out
 
     def per_frame(self, factors: np.ndarray) -> np.ndarray:
         """(F,) each frame's segment factor (0 on held frames)."""

@@ -28,6 +28,7 @@ from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_exces
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order
+from modan_usd.solvers.motion.pass_kernels import merit_sums, rms_norms, scaled_step, step_extents
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
 from modan_usd.solvers.motion.root_normal import root_normal
@@ -45,9 +46,8 @@ def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> 
 
     ``F, T`` the root residual force and torque, ``x`` the torque above the limits, ``w`` its weight.
     """
-    res = ev.root_residual
-    return float(np.sum(res[:, :3] ** 2) + np.sum(res[:, 3:] ** 2) / length_scale_m ** 2
-                 + np.sum(ev.torque_excess ** 2) * (excess_weight / length_scale_m) ** 2)
+    force, torque, over = merit_sums(ev.root_residual, ev.torque_excess)  # NumPy's np.sum of each, bit for bit
+    return float(force + torque / length_scale_m ** 2 + over * (excess_weight / length_scale_m) ** 2)
 
 
 def com_shift(rho: np.ndarray) -> np.ndarray:
@@ -62,10 +62,6 @@ def com_shift(rho: np.ndarray) -> np.ndarray:
     S[:, 1, 3], S[:, 1, 5] = rho[:, 2], -rho[:, 0]
     S[:, 2, 3], S[:, 2, 4] = -rho[:, 1], rho[:, 0]
     return S
-
-
-def _rms_norm(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.sum(x * x, axis=-1))))
 
 
 @dataclass(frozen=True)
@@ -257,19 +253,20 @@ class Relaxation:
         base = self.k * dx_full
         parts = (~self.joints, self.joints)
         caps, sizes = [], []
-        for part in parts:
-            biggest = float(np.abs(base[:, part]).max(initial=0.0))
+        extents, largest = np.empty(2), np.empty((2, seg.count))  # each part's largest |base|: overall, per segment
+        step_extents(base, self.joints, seg.index, seg.count, extents, largest)
+        for j in range(2):
+            biggest = float(extents[j])
             caps.append(opt.max_step / biggest if biggest > opt.max_step else np.inf)
-            sizes.append(seg.largest(np.abs(base[:, part]).max(axis=1, initial=0.0)) * min(caps[-1], 1.0))
+            sizes.append(largest[j] * min(caps[-1], 1.0))
         # a segment whose joints' part is at most 1 % of its root's does not try the step without it
         search = Backtracking(seg.count, opt.line_search_steps, minor=sizes[1] <= MINOR_JOINT_SHARE * sizes[0])
         now = seg.windows(self._merits[1] if self._merits[0] is ev else frame_merits(ev, self.ell, opt.excess_weight))
         last = None  # (factors, Q, clamped, evaluation) of the last finite try: a retry redoes the segments that moved
         while True:
             factors = search.factors
-            step = base.copy()
-            for j, part in enumerate(parts):
-                step[:, part] *= np.minimum(seg.per_frame(factors[:, j]), caps[j])[:, None]
+            step = np.empty_like(base)  # each part of each segment's frames times min(its factor, the part's cap)
+            scaled_step(base, self.joints, seg.index, factors, np.array(caps), step)
             moved = None if last is None else seg.per_frame(np.any(factors != last[0], axis=1) * 1.0) > 0.0
             Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)),
                                              only=moved, rest=None if last is None else last[1:3])
@@ -320,10 +317,8 @@ class Relaxation:
         return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
 
     def _record(self, it: int, corr: float, step: float, contact_error: float) -> IterationRecord:
-        ev = self.ev
-        return IterationRecord(it, corr, step, self.phi, _rms_norm(ev.root_residual[:, :3]),
-                               _rms_norm(ev.root_residual[:, 3:]), _rms_norm(ev.torque_excess), contact_error,
-                               self._stuck_sq)
+        force, torque, over = rms_norms(self.ev.root_residual, self.ev.torque_excess)
+        return IterationRecord(it, corr, step, self.phi, force, torque, over, contact_error, self._stuck_sq)
 
     # ----------------------------------------------------------------- contacts and the end
 

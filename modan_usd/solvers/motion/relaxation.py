@@ -31,6 +31,7 @@ from modan_usd.solvers.motion.packing import packed_order
 from modan_usd.solvers.motion.pass_kernels import merit_sums, rms_norms, scaled_step, step_extents
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
+from modan_usd.solvers.motion.root_kernels import excess_rows, point_rows, shift_matrices
 from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
 
@@ -56,11 +57,8 @@ def com_shift(rho: np.ndarray) -> np.ndarray:
     A move ``u_lin`` of the point at ``rho`` (F, 3, world) from the root origin and a turn ``u_ang`` about
     it move the origin by ``u_lin + rho x u_ang`` and turn it the same.
     """
-    S = np.zeros((rho.shape[0], 6, 6))
-    S[:, np.arange(6), np.arange(6)] = 1.0
-    S[:, 0, 4], S[:, 0, 5] = -rho[:, 2], rho[:, 1]
-    S[:, 1, 3], S[:, 1, 5] = rho[:, 2], -rho[:, 0]
-    S[:, 2, 3], S[:, 2, 4] = -rho[:, 1], rho[:, 0]
+    S = np.empty((rho.shape[0], 6, 6))
+    shift_matrices(np.asarray(rho, dtype=float), S)
     return S
 
 
@@ -185,12 +183,14 @@ class Relaxation:
             order, keep = packed_order(saturated[frames])
             scale = opt.excess_weight / self.ell
             rows = self.joint_v[order]  # each packed row's velocity index: only those rows are computed
-            J_rows = np.take_along_axis(dist.Jc[frames], rows[:, None, None, :], axis=3)
-            T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
+            J_rows = np.empty((frames.size,) + dist.Jc.shape[1:3] + (rows.shape[1],))
+            point_rows(dist.Jc, frames, rows, J_rows)  # the Jacobians' columns of those rows, read in place
+            T_f = torque_sensitivity(sw.M, self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
                                      dist.root_columns[frames], dist.free_sets[frames], self.evaluator.weights, reg,
-                                     inner=inner[frames], rows=rows)
+                                     inner=inner[frames], rows=rows, frames=frames)
             T = (T_f * (keep[..., None] * scale)) @ A[frames]
-            x = np.take_along_axis(ev.torque_excess[frames], rows, axis=1) * keep * scale
+            x = np.empty(rows.shape)
+            excess_rows(ev.torque_excess, frames, rows, keep, scale, x)
             Tt = T.transpose(0, 2, 1)
             H[frames] += Tt @ T / h ** 4
             g[frames] += (Tt @ x[..., None])[..., 0] / h ** 2

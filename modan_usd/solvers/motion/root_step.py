@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from modan_usd.solvers.motion.integration import solve_banded_spd
+from modan_usd.solvers.motion.root_kernels import root_blocks
 from modan_usd.solvers.motion.spd_kernels import spd_inverse
 
 STENCIL = np.array([1.0, -2.0, 1.0])
@@ -118,7 +119,8 @@ def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.n
 
 def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, root_columns: np.ndarray,
                        free_sets: np.ndarray, weights: np.ndarray, regularization: float, *,
-                       inner: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
+                       inner: np.ndarray | None = None, rows: np.ndarray | None = None,
+                       frames: np.ndarray | None = None) -> np.ndarray:
     """How the joint torques change with a rigid change of the root acceleration, contact forces adapting.
 
     ``d tau = (S M_{:,r} - B_j B~^T (B~ B~^T + lambda^2 I)^-1 W M_rr) da_r`` with ``B~ = W B_r`` the
@@ -136,6 +138,8 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
         inner: (F, 6, 6) :func:`absorbed_inverse` of the same, if already computed.
         rows: (F, W) velocity indices of the joints whose rows are wanted (``joint_columns`` then holds
             those rows, (F, W, m)); default every joint's.
+        frames: (F,) with ``rows``: the frames of ``M`` the entries are (``M`` then holds every frame; its
+            entries are read in place, :func:`.root_kernels.root_blocks`); default ``M`` holds just these.
 
     Returns:
         (F, nj, 6) (or (F, W, 6)) in the root frame.
@@ -144,14 +148,16 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
     if rows is None:
         joints = np.ones(M.shape[1], dtype=bool)
         joints[r] = False
-        M_jr = M[:, joints][:, :, r]
+        M_jr, M_rr = M[:, joints][:, :, r], M[:, r, r]
     else:
-        M_jr = np.take_along_axis(M[:, :, r], rows[..., None], axis=1)
+        at = np.arange(rows.shape[0]) if frames is None else np.asarray(frames, dtype=np.int64)
+        M_jr, M_rr = np.empty(rows.shape + (6,)), np.empty((rows.shape[0], 6, 6))
+        root_blocks(M, at, np.ascontiguousarray(rows, dtype=np.int64), root_v, M_jr, M_rr)
     Bt = weights[None, :, None] * root_columns * free_sets[:, None, :]
     Bj = joint_columns * free_sets[:, None, :]
     if inner is None:
         inner = absorbed_inverse(root_columns, free_sets, weights, regularization)
-    return M_jr - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M[:, r, r])
+    return M_jr - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M_rr)
 
 
 def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proximity: np.ndarray | None = None,

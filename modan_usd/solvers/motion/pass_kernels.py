@@ -187,3 +187,34 @@ def scaled_step(base: np.ndarray, is_joint: np.ndarray, index: np.ndarray, facto
             scale[p] = a if (a <= caps[p] or a != a) else caps[p]
         for c in range(base.shape[1]):
             out[f, c] = base[f, c] * scale[1 if is_joint[c] else 0]
+
+
+@njit(cache=True, nogil=True)
+def _square_sum(x: np.ndarray) -> float:
+    flat = x.ravel()
+    sq = np.empty(flat.size)
+    for i in range(flat.size):
+        sq[i] = flat[i] * flat[i]
+    return numpy_sum(sq, 0, sq.size)
+
+
+def square_sum(x: np.ndarray) -> float:
+    """``float(np.sum(x * x))`` bit for bit (one pass for a C-contiguous float array)."""
+    if x.dtype != np.float64 or not x.flags.c_contiguous:
+        return float(np.sum(x * x))
+    return _square_sum(x)
+
+
+@njit(cache=True, nogil=True)
+def _all_finite(x: np.ndarray) -> bool:
+    for v in x.ravel():
+        if not np.isfinite(v):
+            return False
+    return True
+
+
+def all_finite(x: np.ndarray) -> bool:
+    """``bool(np.all(np.isfinite(x)))`` (one pass, stopping at the first non-finite entry)."""
+    if x.dtype != np.float64 or not x.flags.c_contiguous:
+        return bool(np.all(np.isfinite(x)))
+    return _all_finite(x)

@@ -181,7 +181,7 @@ class Projector:
             return
         Jb = rows.J
         R = Jb.shape[1]
-        keep = ~locked[todo] if locked is not None and locked[todo].any() else None
+        keep = ~locked[todo] if locked is not None and locked.any() and locked[todo].any() else None
         if isinstance(Winv, InertiaFactor):
             self.factor, self.keep = Winv, keep
             self.Z = Winv.half_solve_rows(Jb if keep is None else Jb * keep[:, None, :], todo)

@@ -28,7 +28,14 @@ from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_exces
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order
-from modan_usd.solvers.motion.pass_kernels import merit_sums, rms_norms, scaled_step, step_extents
+from modan_usd.solvers.motion.pass_kernels import (
+    all_finite,
+    merit_sums,
+    rms_norms,
+    scaled_step,
+    square_sum,
+    step_extents,
+)
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
 from modan_usd.solvers.motion.root_kernels import excess_rows, point_rows, shift_matrices
@@ -239,7 +246,7 @@ class Relaxation:
         opt, ev = self.options, self.ev
         projector = self._projector(ev.sweep, self.locked)
         dx_full = self.correction(ev, projector)
-        total = float(np.sum(dx_full * dx_full))
+        total = square_sum(dx_full)
         if not np.isfinite(total):
             return PassOutcome(None, diverged=True)
         # a segment the last pass dropped is at a minimum of its window's merit along its correction:
@@ -271,9 +278,12 @@ class Relaxation:
             Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)),
                                              only=moved, rest=None if last is None else last[1:3])
             # a dropped segment keeps its frames as they are (not even the projection's contact repair)
-            still = seg.per_frame(search.dropped.astype(float)) > 0.0
-            Q_try[still], clamped[still] = self.Q[still], self.locked[still]
-            if np.all(np.isfinite(Q_try)):
+            if search.dropped.any():
+                still = seg.per_frame(search.dropped.astype(float)) > 0.0
+                Q_try[still], clamped[still] = self.Q[still], self.locked[still]
+            else:
+                still = np.zeros(self.Q.shape[0], dtype=bool)
+            if all_finite(Q_try):
                 ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot,
                                                  like=None if last is None else (last[3], last[1]))
                 last = (factors, Q_try, clamped, ev_try)

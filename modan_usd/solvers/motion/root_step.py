@@ -63,6 +63,48 @@ def _stencil_blocks(Hc: np.ndarray, gc: np.ndarray, stencil: np.ndarray, blocks:
 
 
 @njit(cache=True, nogil=True)
+def _stencil_system(H: np.ndarray, g: np.ndarray, proximity: np.ndarray, stencil: np.ndarray, blocks: np.ndarray,
+                    rhs: np.ndarray, free: np.ndarray, index: np.ndarray, held: np.ndarray) -> int:
+    """The normal equations' blocks and right-hand side (F >= 3) and the free frames, in NumPy's order.
+
+    As ``Hc, gc = H[1:-1].copy(), g[1:-1].copy()``, ``Hc[0] += H[0]``, ``Hc[-1] += H[-1]`` (``gc`` alike),
+    ``blocks = zeros; rhs = zeros; blocks[0] += proximity`` (a (0, 6, 6) ``proximity``: none), then
+    :func:`_stencil_blocks`; ``free = flatnonzero(~held)``, ``index[free] = arange(n)`` (-1 elsewhere).
+
+    Returns:
+        ``n``, the count of free frames (``free[:n]`` written).
+    """
+    F = H.shape[0]
+    Hc, gc = H[1:F - 1].copy(), g[1:F - 1].copy()
+    last = Hc.shape[0] - 1
+    for i in range(6):
+        for j in range(6):
+            Hc[0, i, j] += H[0, i, j]
+    for i in range(6):
+        for j in range(6):
+            Hc[last, i, j] += H[F - 1, i, j]
+    for i in range(6):
+        gc[0, i] += g[0, i]
+    for i in range(6):
+        gc[last, i] += g[F - 1, i]
+    blocks[:] = 0.0
+    rhs[:] = 0.0
+    if proximity.shape[0]:
+        for p in range(F):
+            for i in range(6):
+                for j in range(6):
+                    blocks[0, p, i, j] += proximity[p, i, j]
+    _stencil_blocks(Hc, gc, stencil, blocks, rhs)
+    n = 0
+    for p in range(F):
+        index[p] = -1
+        if not held[p]:
+            free[n], index[p] = p, n
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
 def _band(blocks: np.ndarray, held: np.ndarray, index: np.ndarray, shift: float, ab: np.ndarray) -> None:
     """Upper banded form ``ab`` (18, 6 n) of the block-pentadiagonal matrix on the free frames.
 
@@ -197,25 +239,20 @@ def root_step_normal(H: np.ndarray, g: np.ndarray, held: np.ndarray, *, proximit
         (F, 6) root changes, world axes; zero on held frames.
     """
     F = g.shape[0]
+    if F < 3:
+        raise IndexError(f"the root step needs at least 3 frames; got {F}")
     # rows 0 and 1 share the stencil centred on frame 1, rows F-2 and F-1 the one on F-2
-    Hc, gc = H[1:-1].copy(), g[1:-1].copy()
-    Hc[0] += H[0]
-    Hc[-1] += H[-1]
-    gc[0] += g[0]
-    gc[-1] += g[-1]
-    blocks = np.zeros((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
-    rhs = np.zeros((F, 6))
-    if proximity is not None:
-        blocks[0] += proximity
-    _stencil_blocks(Hc, gc, STENCIL, blocks, rhs)
-    held = np.asarray(held, dtype=bool)
-    free = np.flatnonzero(~held)
+    blocks = np.empty((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
+    rhs = np.empty((F, 6))
+    held = np.ascontiguousarray(held, dtype=bool)
+    free, index = np.empty(F, dtype=np.int64), np.empty(F, dtype=np.int64)
+    n = _stencil_system(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
+                        np.zeros((0, 6, 6)) if proximity is None else np.ascontiguousarray(proximity, dtype=float),
+                        STENCIL, blocks, rhs, free, index, held)
+    free = free[:n]
     u = np.zeros((F, 6))
-    n = free.size
     if n == 0:
         return u
-    index = -np.ones(F, dtype=np.int64)
-    index[free] = np.arange(n)
     ab = np.zeros((6 * 2 + 6, 6 * n))
     diag_max = max(float(np.einsum("fii->", blocks[0][free]) / (6 * n)), 1e-300)
     _band(blocks, held, index, smallest * diag_max, ab)

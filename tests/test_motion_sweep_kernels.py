@@ -17,6 +17,7 @@ from modan_usd.solvers.motion.rotations import cross
 from modan_usd.solvers.motion.small_products import gemv_row
 from modan_usd.solvers.motion.sweep_kernels import (
     copy_frames,
+    match_frames,
     quaternion_matrices,
     root_com,
     rotated_quaternion_matrices,
@@ -102,3 +103,19 @@ def test_rotated_quaternion_matrices_are_numpys_product():
         quat = rng.normal(size=(n, 4))
         quat /= np.linalg.norm(quat, axis=1, keepdims=True)
         assert close(rotated_quaternion_matrices(T, quat), T @ quaternion_matrices(quat))
+
+
+def test_match_frames_is_the_row_comparison():
+    rng = np.random.default_rng(8)
+    Q = rng.normal(size=(9, 5))
+    here, there = Q.copy(), Q.copy()
+    here[[1, 4, 7]] += 1.0
+    here[2, 3] = np.nan
+    there[[4, 2]] += 1.0
+    Q[8, 0] = np.nan  # NaN equals nothing
+    for other in (there, None):
+        kept, copied = np.empty(9, dtype=bool), np.empty(9, dtype=bool)
+        match_frames(Q, here, here if other is None else other, other is not None, kept, copied)
+        expected = (Q == here).all(axis=1)
+        assert np.array_equal(kept, expected)
+        assert np.array_equal(copied, ~expected & (Q == other).all(axis=1) if other is not None else np.zeros(9, bool))

@@ -41,6 +41,7 @@ from modan_usd.solvers.motion.rotations import skew
 from modan_usd.solvers.motion.sweep_kernels import (
     contact_points,
     copy_frames,
+    match_frames,
     root_com,
     root_wrench,
     rotated_quaternion_matrices,
@@ -212,9 +213,9 @@ class DynamicsWorkspace:
             return Sweep(g, None, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com)
         buf = self._buffers(slot, F)
         M = buf.M
-        kept = (Q == buf.Q_rad).all(axis=1)
         other = self._slots.get((1 - slot, F))
-        copied = ~kept & (Q == other.Q_rad).all(axis=1) if other is not None else np.zeros(F, dtype=bool)
+        kept, copied = np.empty(F, dtype=bool), np.empty(F, dtype=bool)
+        match_frames(Q, buf.Q_rad, buf.Q_rad if other is None else other.Q_rad, other is not None, kept, copied)
         world = pin.Convention.WORLD
         rnea, crba = pin.rnea, pin.crba
         if g_from is None:

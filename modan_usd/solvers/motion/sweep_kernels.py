@@ -136,3 +136,31 @@ def root_wrench(rows: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, com: n
         moment = (d1 * force[2] - d2 * force[1], d2 * force[0] - d0 * force[2], d0 * force[1] - d1 * force[0])
         for i in range(3):
             out[f, 3 + i] = gemv_row(R[i, 0], R[i, 1], R[i, 2], rows[f, 3], rows[f, 4], rows[f, 5]) + moment[i]
+
+
+@njit(cache=True, nogil=True)
+def match_frames(Q: np.ndarray, Q_here: np.ndarray, Q_other: np.ndarray, has_other: bool, kept: np.ndarray,
+                 copied: np.ndarray) -> None:
+    """Which frames' ``q`` equal (bit for bit, NaN never) the ones a slot and the other slot were swept at.
+
+    ``kept = (Q == Q_here).all(axis=1)``, ``copied = ~kept & (Q == Q_other).all(axis=1)`` (all False
+    without ``has_other``).
+
+    Args:
+        Q: (F, nq) configurations.
+        Q_here: (F, nq) those of this slot's last sweep.
+        Q_other: (F, nq) those of the other slot's (read with ``has_other`` only).
+        has_other: Whether the other slot exists.
+        kept: (F,) written.
+        copied: (F,) written.
+    """
+    for f in range(Q.shape[0]):
+        same = True
+        for k in range(Q.shape[1]):
+            same &= Q[f, k] == Q_here[f, k]
+        kept[f] = same
+        other = has_other and not same
+        if other:
+            for k in range(Q.shape[1]):
+                other &= Q[f, k] == Q_other[f, k]
+        copied[f] = other

@@ -28,8 +28,17 @@ from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_exces
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.packing import packed_order
+from modan_usd.solvers.motion.pass_kernels import (
+    all_finite,
+    merit_sums,
+    rms_norms,
+    scaled_step,
+    square_sum,
+    step_extents,
+)
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
+from modan_usd.solvers.motion.root_kernels import excess_rows, point_rows, shift_matrices
 from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
 
@@ -45,9 +54,8 @@ def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> 
 
     ``F, T`` the root residual force and torque, ``x`` the torque above the limits, ``w`` its weight.
     """
-    res = ev.root_residual
-    return float(np.sum(res[:, :3] ** 2) + np.sum(res[:, 3:] ** 2) / length_scale_m ** 2
-                 + np.sum(ev.torque_excess ** 2) * (excess_weight / length_scale_m) ** 2)
+    force, torque, over = merit_sums(ev.root_residual, ev.torque_excess)  # NumPy's np.sum of each, bit for bit
+    return float(force + torque / length_scale_m ** 2 + over * (excess_weight / length_scale_m) ** 2)
 
 
 def com_shift(rho: np.ndarray) -> np.ndarray:
@@ -56,16 +64,9 @@ def com_shift(rho: np.ndarray) -> np.ndarray:
     A move ``u_lin`` of the point at ``rho`` (F, 3, world) from the root origin and a turn ``u_ang`` about
     it move the origin by ``u_lin + rho x u_ang`` and turn it the same.
     """
-    S = np.zeros((rho.shape[0], 6, 6))
-    S[:, np.arange(6), np.arange(6)] = 1.0
-    S[:, 0, 4], S[:, 0, 5] = -rho[:, 2], rho[:, 1]
-    S[:, 1, 3], S[:, 1, 5] = rho[:, 2], -rho[:, 0]
-    S[:, 2, 3], S[:, 2, 4] = -rho[:, 1], rho[:, 0]
+    S = np.empty((rho.shape[0], 6, 6))
+    shift_matrices(np.asarray(rho, dtype=float), S)
     return S
-
-
-def _rms_norm(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.sum(x * x, axis=-1))))
 
 
 @dataclass(frozen=True)
@@ -189,12 +190,14 @@ class Relaxation:
             order, keep = packed_order(saturated[frames])
             scale = opt.excess_weight / self.ell
             rows = self.joint_v[order]  # each packed row's velocity index: only those rows are computed
-            J_rows = np.take_along_axis(dist.Jc[frames], rows[:, None, None, :], axis=3)
-            T_f = torque_sensitivity(sw.M[frames], self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
+            J_rows = np.empty((frames.size,) + dist.Jc.shape[1:3] + (rows.shape[1],))
+            point_rows(dist.Jc, frames, rows, J_rows)  # the Jacobians' columns of those rows, read in place
+            T_f = torque_sensitivity(sw.M, self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
                                      dist.root_columns[frames], dist.free_sets[frames], self.evaluator.weights, reg,
-                                     inner=inner[frames], rows=rows)
+                                     inner=inner[frames], rows=rows, frames=frames)
             T = (T_f * (keep[..., None] * scale)) @ A[frames]
-            x = np.take_along_axis(ev.torque_excess[frames], rows, axis=1) * keep * scale
+            x = np.empty(rows.shape)
+            excess_rows(ev.torque_excess, frames, rows, keep, scale, x)
             Tt = T.transpose(0, 2, 1)
             H[frames] += Tt @ T / h ** 4
             g[frames] += (Tt @ x[..., None])[..., 0] / h ** 2
@@ -243,7 +246,7 @@ class Relaxation:
         opt, ev = self.options, self.ev
         projector = self._projector(ev.sweep, self.locked)
         dx_full = self.correction(ev, projector)
-        total = float(np.sum(dx_full * dx_full))
+        total = square_sum(dx_full)
         if not np.isfinite(total):
             return PassOutcome(None, diverged=True)
         # a segment the last pass dropped is at a minimum of its window's merit along its correction:
@@ -257,26 +260,30 @@ class Relaxation:
         base = self.k * dx_full
         parts = (~self.joints, self.joints)
         caps, sizes = [], []
-        for part in parts:
-            biggest = float(np.abs(base[:, part]).max(initial=0.0))
+        extents, largest = np.empty(2), np.empty((2, seg.count))  # each part's largest |base|: overall, per segment
+        step_extents(base, self.joints, seg.index, seg.count, extents, largest)
+        for j in range(2):
+            biggest = float(extents[j])
             caps.append(opt.max_step / biggest if biggest > opt.max_step else np.inf)
-            sizes.append(seg.largest(np.abs(base[:, part]).max(axis=1, initial=0.0)) * min(caps[-1], 1.0))
+            sizes.append(largest[j] * min(caps[-1], 1.0))
         # a segment whose joints' part is at most 1 % of its root's does not try the step without it
         search = Backtracking(seg.count, opt.line_search_steps, minor=sizes[1] <= MINOR_JOINT_SHARE * sizes[0])
         now = seg.windows(self._merits[1] if self._merits[0] is ev else frame_merits(ev, self.ell, opt.excess_weight))
         last = None  # (factors, Q, clamped, evaluation) of the last finite try: a retry redoes the segments that moved
         while True:
             factors = search.factors
-            step = base.copy()
-            for j, part in enumerate(parts):
-                step[:, part] *= np.minimum(seg.per_frame(factors[:, j]), caps[j])[:, None]
+            step = np.empty_like(base)  # each part of each segment's frames times min(its factor, the part's cap)
+            scaled_step(base, self.joints, seg.index, factors, np.array(caps), step)
             moved = None if last is None else seg.per_frame(np.any(factors != last[0], axis=1) * 1.0) > 0.0
             Q_try, clamped = self._integrate(self.Q, projector.apply(self._to_local(step, ev.sweep.R_root)),
                                              only=moved, rest=None if last is None else last[1:3])
             # a dropped segment keeps its frames as they are (not even the projection's contact repair)
-            still = seg.per_frame(search.dropped.astype(float)) > 0.0
-            Q_try[still], clamped[still] = self.Q[still], self.locked[still]
-            if np.all(np.isfinite(Q_try)):
+            if search.dropped.any():
+                still = seg.per_frame(search.dropped.astype(float)) > 0.0
+                Q_try[still], clamped[still] = self.Q[still], self.locked[still]
+            else:
+                still = np.zeros(self.Q.shape[0], dtype=bool)
+            if all_finite(Q_try):
                 ev_try = self.evaluator.evaluate(Q_try, self.fps, slot=1 - self.slot,
                                                  like=None if last is None else (last[3], last[1]))
                 last = (factors, Q_try, clamped, ev_try)
@@ -320,10 +327,8 @@ class Relaxation:
         return PassOutcome(self._record(it, corr, 0.0, projector.rows.worst_m), settled=True)
 
     def _record(self, it: int, corr: float, step: float, contact_error: float) -> IterationRecord:
-        ev = self.ev
-        return IterationRecord(it, corr, step, self.phi, _rms_norm(ev.root_residual[:, :3]),
-                               _rms_norm(ev.root_residual[:, 3:]), _rms_norm(ev.torque_excess), contact_error,
-                               self._stuck_sq)
+        force, torque, over = rms_norms(self.ev.root_residual, self.ev.torque_excess)
+        return IterationRecord(it, corr, step, self.phi, force, torque, over, contact_error, self._stuck_sq)
 
     # ----------------------------------------------------------------- contacts and the end
 

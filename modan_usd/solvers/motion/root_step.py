@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 
 from modan_usd.solvers.motion.integration import solve_banded_spd
+from modan_usd.solvers.motion.root_kernels import root_blocks
 from modan_usd.solvers.motion.spd_kernels import spd_inverse
 
 STENCIL = np.array([1.0, -2.0, 1.0])
@@ -59,6 +60,48 @@ def _stencil_blocks(Hc: np.ndarray, gc: np.ndarray, stencil: np.ndarray, blocks:
                 for i in range(6):
                     for j in range(6):
                         blocks[b - a, a + p, i, j] += s * Hc[p, i, j]
+
+
+@njit(cache=True, nogil=True)
+def _stencil_system(H: np.ndarray, g: np.ndarray, proximity: np.ndarray, stencil: np.ndarray, blocks: np.ndarray,
+                    rhs: np.ndarray, free: np.ndarray, index: np.ndarray, held: np.ndarray) -> int:
+    """The normal equations' blocks and right-hand side (F >= 3) and the free frames, in NumPy's order.
+
+    As ``Hc, gc = H[1:-1].copy(), g[1:-1].copy()``, ``Hc[0] += H[0]``, ``Hc[-1] += H[-1]`` (``gc`` alike),
+    ``blocks = zeros; rhs = zeros; blocks[0] += proximity`` (a (0, 6, 6) ``proximity``: none), then
+    :func:`_stencil_blocks`; ``free = flatnonzero(~held)``, ``index[free] = arange(n)`` (-1 elsewhere).
+
+    Returns:
+        ``n``, the count of free frames (``free[:n]`` written).
+    """
+    F = H.shape[0]
+    Hc, gc = H[1:F - 1].copy(), g[1:F - 1].copy()
+    last = Hc.shape[0] - 1
+    for i in range(6):
+        for j in range(6):
+            Hc[0, i, j] += H[0, i, j]
+    for i in range(6):
+        for j in range(6):
+            Hc[last, i, j] += H[F - 1, i, j]
+    for i in range(6):
+        gc[0, i] += g[0, i]
+    for i in range(6):
+        gc[last, i] += g[F - 1, i]
+    blocks[:] = 0.0
+    rhs[:] = 0.0
+    if proximity.shape[0]:
+        for p in range(F):
+            for i in range(6):
+                for j in range(6):
+                    blocks[0, p, i, j] += proximity[p, i, j]
+    _stencil_blocks(Hc, gc, stencil, blocks, rhs)
+    n = 0
+    for p in range(F):
+        index[p] = -1
+        if not held[p]:
+            free[n], index[p] = p, n
+            n += 1
+    return n
 
 
 @njit(cache=True, nogil=True)
@@ -118,7 +161,8 @@ def root_sensitivity(M_rr: np.ndarray, root_columns: np.ndarray, free_sets: np.n
 
 def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, root_columns: np.ndarray,
                        free_sets: np.ndarray, weights: np.ndarray, regularization: float, *,
-                       inner: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
+                       inner: np.ndarray | None = None, rows: np.ndarray | None = None,
+                       frames: np.ndarray | None = None) -> np.ndarray:
     """How the joint torques change with a rigid change of the root acceleration, contact forces adapting.
 
     ``d tau = (S M_{:,r} - B_j B~^T (B~ B~^T + lambda^2 I)^-1 W M_rr) da_r`` with ``B~ = W B_r`` the
@@ -136,6 +180,8 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
         inner: (F, 6, 6) :func:`absorbed_inverse` of the same, if already computed.
         rows: (F, W) velocity indices of the joints whose rows are wanted (``joint_columns`` then holds
             those rows, (F, W, m)); default every joint's.
+        frames: (F,) with ``rows``: the frames of ``M`` the entries are (``M`` then holds every frame; its
+            entries are read in place, :func:`.root_kernels.root_blocks`); default ``M`` holds just these.
 
     Returns:
         (F, nj, 6) (or (F, W, 6)) in the root frame.
@@ -144,14 +190,16 @@ def torque_sensitivity(M: np.ndarray, root_v: int, joint_columns: np.ndarray, ro
     if rows is None:
         joints = np.ones(M.shape[1], dtype=bool)
         joints[r] = False
-        M_jr = M[:, joints][:, :, r]
+        M_jr, M_rr = M[:, joints][:, :, r], M[:, r, r]
     else:
-        M_jr = np.take_along_axis(M[:, :, r], rows[..., None], axis=1)
+        at = np.arange(rows.shape[0]) if frames is None else np.asarray(frames, dtype=np.int64)
+        M_jr, M_rr = np.empty(rows.shape + (6,)), np.empty((rows.shape[0], 6, 6))
+        root_blocks(M, at, np.ascontiguousarray(rows, dtype=np.int64), root_v, M_jr, M_rr)
     Bt = weights[None, :, None] * root_columns * free_sets[:, None, :]
     Bj = joint_columns * free_sets[:, None, :]
     if inner is None:
         inner = absorbed_inverse(root_columns, free_sets, weights, regularization)
-    return M_jr - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M[:, r, r])
+    return M_jr - Bj @ Bt.transpose(0, 2, 1) @ inner @ (weights[:, None] * M_rr)
 
 
 def root_step(G: np.ndarray, r: np.ndarray, held: np.ndarray, h: float, *, proximity: np.ndarray | None = None,
@@ -191,25 +239,20 @@ def root_step_normal(H: np.ndarray, g: np.ndarray, held: np.ndarray, *, proximit
         (F, 6) root changes, world axes; zero on held frames.
     """
     F = g.shape[0]
+    if F < 3:
+        raise IndexError(f"the root step needs at least 3 frames; got {F}")
     # rows 0 and 1 share the stencil centred on frame 1, rows F-2 and F-1 the one on F-2
-    Hc, gc = H[1:-1].copy(), g[1:-1].copy()
-    Hc[0] += H[0]
-    Hc[-1] += H[-1]
-    gc[0] += g[0]
-    gc[-1] += g[-1]
-    blocks = np.zeros((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
-    rhs = np.zeros((F, 6))
-    if proximity is not None:
-        blocks[0] += proximity
-    _stencil_blocks(Hc, gc, STENCIL, blocks, rhs)
-    held = np.asarray(held, dtype=bool)
-    free = np.flatnonzero(~held)
+    blocks = np.empty((3, F, 6, 6))  # blocks[o, p] couples frames p and p + o
+    rhs = np.empty((F, 6))
+    held = np.ascontiguousarray(held, dtype=bool)
+    free, index = np.empty(F, dtype=np.int64), np.empty(F, dtype=np.int64)
+    n = _stencil_system(np.ascontiguousarray(H, dtype=float), np.ascontiguousarray(g, dtype=float),
+                        np.zeros((0, 6, 6)) if proximity is None else np.ascontiguousarray(proximity, dtype=float),
+                        STENCIL, blocks, rhs, free, index, held)
+    free = free[:n]
     u = np.zeros((F, 6))
-    n = free.size
     if n == 0:
         return u
-    index = -np.ones(F, dtype=np.int64)
-    index[free] = np.arange(n)
     ab = np.zeros((6 * 2 + 6, 6 * n))
     diag_max = max(float(np.einsum("fii->", blocks[0][free]) / (6 * n)), 1e-300)
     _band(blocks, held, index, smallest * diag_max, ab)

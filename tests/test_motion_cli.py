@@ -53,6 +53,15 @@ def test_interpolate_optimize_metrics(tmp_path, keyed):
     assert results is not None and results["contact_forces_N"].shape[0] == 52
     assert np.isfinite(results["contact_forces_N"]).all()
     assert digest(path) == before
+    log = report["iteration_log"]
+    assert len(log) == report["iterations"] and log[0]["iteration"] == 1
+    assert {"correction_sq", "step", "merit", "stuck_correction_sq"} <= set(log[0])
+
+    plain = tmp_path / "plain.usda"
+    result = modan("optimize", interp, "--layer", plain, "--plain-relaxation", "--json")
+    assert result.returncode in (0, 1), result.stderr
+    k = kin.character.environment.relaxation
+    assert all(0.0 <= r["step"] <= k for r in json.loads(result.stdout)["iteration_log"])
 
 
 @pytest.mark.parametrize(("command", "extra", "fragment"), [

@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tolerance", type=float, default=None, metavar="E", help="epsilon on the squared corrections")
     p.add_argument("--max-iter", type=int, default=100, metavar="N")
     p.add_argument("--keys", choices=("keep", "replace"), default="keep")
+    p.add_argument("--plain-relaxation", action="store_true",
+                   help="no tail extrapolation: every step is k times the correction or less (the paper's scheme)")
     p.add_argument("--layer", required=True, metavar="PATH", help="layer that receives the optimized motion")
     p.add_argument("--prim", default=None)
     add_json(p)
@@ -138,7 +140,7 @@ def run_optimize(args: argparse.Namespace) -> int:
     motion, tcps = _motion_from_stage(stage, kin, args.prim)
     contacts = _contacts(stage, kin, motion.times_s, args.prim)
     options = OptimizeOptions(relaxation=args.relaxation, epsilon=args.tolerance, max_iter=args.max_iter,
-                              keys=args.keys)
+                              keys=args.keys, tail_extrapolation=not args.plain_relaxation)
     check_options(kin, motion, options)  # bad settings fail before any output
     keys = motion.keyframes() if motion.key_mask.sum() >= 2 else None
     before = compute_metrics(kin, motion, contacts, reference=keys)
@@ -150,6 +152,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         "status": result.status.value, "message": result.message, "iterations": len(result.iterations),
         "metrics_before": before.as_dict(), "metrics_after": after.as_dict(),
         "infeasible_frames": list(result.infeasible_frames), "layer": None,
+        "iteration_log": [asdict(record) for record in result.iterations],
         "limit_repair": [asdict(record) for record in result.repairs],
         "contacts": result.contacts.describe(motion.times_s),
     }

@@ -158,19 +158,26 @@ class Backtracking:
     skips the ``(a, 0)`` candidates: each would cost an evaluation of nearly the trial just rejected.
     """
 
-    def __init__(self, count: int, halvings: int, *, minor: np.ndarray | None = None) -> None:
+    def __init__(self, count: int, halvings: int, *, minor: np.ndarray | None = None,
+                 boost: np.ndarray | None = None) -> None:
         """Start every one of ``count`` segments at its first candidate; ``halvings`` is ``n``.
 
-        ``minor`` (S,) marks the segments that skip the ``(a, 0)`` candidates (default none).
+        ``minor`` (S,) marks the segments that skip the ``(a, 0)`` candidates (default none). ``boost``
+        (S,) >= 1 (the tail extrapolation of :mod:`.tail`): a segment with ``b > 1`` first tries
+        ``(b, b)``, then the usual candidates.
         """
         self.candidates = _candidates(halvings)
         self.at = np.zeros(count, dtype=int)
         self.skip = np.zeros(count, dtype=bool) if minor is None else np.asarray(minor, dtype=bool)
         self.decided = np.zeros(count, dtype=bool)
+        self.boost = np.ones(count) if boost is None else np.array(boost, dtype=float)
+        self.boosted = self.boost > 1.0  # still at the stretched first try
 
     @property
     def factors(self) -> np.ndarray:
         """(S, 2) current ``(a_root, a_joints)`` of every segment."""
+        if self.boosted.any():
+            return self.candidates[self.at] * np.where(self.boosted, self.boost, 1.0)[:, None]
         return self.candidates[self.at]
 
     def update(self, ok: np.ndarray) -> None:
@@ -181,6 +188,10 @@ class Backtracking:
         forward, so the search ends.
         """
         worse = ~ok & ~self.dropped
+        stretched = worse & self.boosted  # a stretched step that failed: half as stretched, then the plain ones
+        self.boost[stretched] *= 0.5
+        self.boosted &= self.boost > 1.0
+        worse &= ~stretched
         self.at[worse] += np.where(self.skip[worse] & (self.at[worse] % 2 == 0), 2, 1)  # (a, a) -> (a / 2, a / 2)
         self.decided = ok | self.dropped
 

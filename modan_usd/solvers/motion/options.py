@@ -47,6 +47,8 @@ class OptimizeOptions:
         contact_tolerance_m: Contact error the final polish aims for, m.
         polish_steps: Most projection-and-clamp steps of the final polish.
         limit_repair: The torque-limit repair after the passes (see :mod:`.limit_repair`).
+        tail_extrapolation: Near convergence, stretch each segment's first step candidate to where its
+            geometrically shrinking corrections head (see :mod:`.tail`); False: the plain relaxation.
     """
 
     relaxation: float | None = None
@@ -69,6 +71,7 @@ class OptimizeOptions:
     contact_tolerance_m: float = 1e-5
     polish_steps: int = 5
     limit_repair: RepairSettings = field(default_factory=RepairSettings)
+    tail_extrapolation: bool = True
 
 
 def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions) -> tuple[float, float]:

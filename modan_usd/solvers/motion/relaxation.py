@@ -32,6 +32,7 @@ from modan_usd.solvers.motion.projection import Projector, contact_rows, planted
 from modan_usd.solvers.motion.report import IterationRecord
 from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
+from modan_usd.solvers.motion.tail import TAIL_GATE, tail_boost
 
 MINOR_JOINT_SHARE = 0.01  # largest joint change over largest root change below which a segment skips (a, 0)
 # Levenberg-Marquardt on the root step: a pass whose step lowers the merit at no factor multiplies the root
@@ -142,6 +143,7 @@ class Relaxation:
         self.phi = merit(self.ev, self.ell, options.excess_weight)
         self.damping = 1.0  # multiplies the root step's proximity: Levenberg-Marquardt on passes that fail
         self.stuck = np.zeros(F, dtype=bool)  # frames of the segments the last pass dropped (no factor helped)
+        self._last_step = None  # (unrelaxed correction, (S,) plain whole step taken) of the last accepted pass
         self.repairs = ()  # the torque-limit repair's rounds (see :mod:`.limit_repair`), filled by finish
         self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial
 
@@ -255,6 +257,10 @@ class Relaxation:
         # every segment of free frames backtracks on its own window of the merit (see :mod:`.line_search`)
         seg = self.segments
         base = self.k * dx_full
+        last_step, self._last_step = self._last_step, None
+        boost = None  # the tail extrapolation (see :mod:`.tail`)
+        if opt.tail_extrapolation and last_step is not None and total < TAIL_GATE * eps:
+            boost = tail_boost(seg.index, seg.count, last_step[0], last_step[1], dx_full)
         parts = (~self.joints, self.joints)
         caps, sizes = [], []
         for part in parts:
@@ -262,7 +268,8 @@ class Relaxation:
             caps.append(opt.max_step / biggest if biggest > opt.max_step else np.inf)
             sizes.append(seg.largest(np.abs(base[:, part]).max(axis=1, initial=0.0)) * min(caps[-1], 1.0))
         # a segment whose joints' part is at most 1 % of its root's does not try the step without it
-        search = Backtracking(seg.count, opt.line_search_steps, minor=sizes[1] <= MINOR_JOINT_SHARE * sizes[0])
+        search = Backtracking(seg.count, opt.line_search_steps, minor=sizes[1] <= MINOR_JOINT_SHARE * sizes[0],
+                              boost=boost)
         now = seg.windows(self._merits[1] if self._merits[0] is ev else frame_merits(ev, self.ell, opt.excess_weight))
         last = None  # (factors, Q, clamped, evaluation) of the last finite try: a retry redoes the segments that moved
         while True:
@@ -289,6 +296,7 @@ class Relaxation:
                 record = self._record(it, corr, float(factors[:, 0].max()) * self.k, projector.rows.worst_m)
                 self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
                 self.locked, self.stuck = clamped, still
+                self._last_step = (dx_full, (factors[:, 0] == 1.0) & (factors[:, 1] == 1.0))
                 self.damping = max(1.0, self.damping / DAMPING_DOWN)
                 return PassOutcome(record)
             previous = search.at.copy()

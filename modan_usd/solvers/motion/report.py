@@ -33,7 +33,8 @@ class IterationRecord:
         iteration: 1-based pass number.
         correction_sq: Sum of squares of the unrelaxed position correction (m^2 and rad^2) over the frames the
             pass may move: without the segments the previous pass dropped (``stuck_correction_sq``).
-        step: Fraction of the unrelaxed correction applied (``k`` times the line-search factor; 0: rejected).
+        step: Fraction of the unrelaxed correction applied (``k`` times the largest line-search factor, which the
+            tail extrapolation of :mod:`.tail` can make above 1; 0: rejected).
         merit: Merit before the pass (see :func:`modan_usd.solvers.motion.optimize.merit`), N^2.
         residual_rms_force_N: RMS over frames of the root residual force norm, N.
         residual_rms_torque_Nm: RMS over frames of the root residual torque norm (about the CoM), N m.

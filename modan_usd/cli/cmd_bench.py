@@ -69,12 +69,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--repeats {args.repeats} must be >= 1")
     script = _load(BENCHMARKS[args.name])
     rows = script.run() if args.repeats is None else script.run(args.repeats)
-    header = f"{'name':<16} {'median_s':>12} {'min_s':>12} {'max_s':>12} {'n':>5}  notes"
+    width = max([16] + [len(str(r["name"])) for r in rows])
+    header = f"{'name':<{width}} {'median_s':>12} {'min_s':>12} {'max_s':>12} {'n':>5}  notes"
     lines = [header, "-" * len(header)]
     for r in rows:
         notes = ", ".join(f"{k}={v}" for k, v in r.items() if k not in ("name", "median_s", "min_s", "max_s", "n"))
-        lines.append(f"{r['name']:<16} {r.get('median_s', float('nan')):>12.3e} {r.get('min_s', float('nan')):>12.3e} "
-                     f"{r.get('max_s', float('nan')):>12.3e} {r.get('n', 0):>5}  {notes}")
+        nan = float("nan")
+        lines.append(f"{r['name']:<{width}} {r.get('median_s', nan):>12.3e} {r.get('min_s', nan):>12.3e} "
+                     f"{r.get('max_s', nan):>12.3e} {r.get('n', 0):>5}  {notes}")
     info = machine()
     lines.append("machine: " + ", ".join(f"{k} {v}" for k, v in info.items()))
     emit(args, {"benchmark": args.name, "rows": rows, "machine": info}, "\n".join(lines))

@@ -21,7 +21,9 @@ Rows (``name``):
   is dropped on its free frames, as a pass computes it for the frames the previous step moved); ``ratio`` is its
   median over the bare median;
 * ``modan-optimize30``: :func:`optimize_motion` from the interpolated motion
-  to convergence (default options), with ``iterations`` and ``status``.
+  to convergence (default options), with ``iterations`` and ``status``;
+  ``modan-optimize30-plain`` the same without the tail extrapolation
+  (``tail_extrapolation=False``, the paper's plain relaxation).
 
 Timed round-robin (one bare sweep, then one pass, repeated) so that load on
 a busy machine falls on both alike. Run ``modan bench motion`` or
@@ -113,15 +115,19 @@ def run(repeats: int = 20) -> list[dict]:
     ratio = statistics.median(pass_s) / statistics.median(bare_s)
     rows.append(_row("modan-pass30", pass_s, frames=30, ratio=round(ratio, 2)))
     rows.append(_row("bare-sweep30", bare_s, frames=30))
-    times, iterations, status = [], 0, ""
     contacts = detect_contacts_at_keys(kin, short)
-    optimize_motion(kin, short, contacts)
-    for _ in range(repeats):
-        t = time.perf_counter()
-        result = optimize_motion(kin, short, contacts)
-        times.append(time.perf_counter() - t)
-        iterations, status = len(result.iterations), result.status.value
-    rows.append(_row("modan-optimize30", times, frames=30, iterations=iterations, status=status))
+    variants = {"modan-optimize30": OptimizeOptions(),
+                "modan-optimize30-plain": OptimizeOptions(tail_extrapolation=False)}
+    times: dict[str, list[float]] = {name: [] for name in variants}
+    results = {name: optimize_motion(kin, short, contacts, options) for name, options in variants.items()}
+    for _ in range(repeats):  # round-robin, so that load falls on both alike
+        for name, options in variants.items():
+            t = time.perf_counter()
+            results[name] = optimize_motion(kin, short, contacts, options)
+            times[name].append(time.perf_counter() - t)
+    for name in variants:
+        rows.append(_row(name, times[name], frames=30, iterations=len(results[name].iterations),
+                         status=results[name].status.value))
     long_repeats = max(2, repeats // 5)
     bare_s, pass_s = _pass_and_bare(kin, long, long_repeats)
     ratio = statistics.median(pass_s) / statistics.median(bare_s)

@@ -129,7 +129,8 @@ class Relaxation:
         self.final_evaluator = Evaluator(kin, layout, contacts, options.distribution,
                                          workspace=self.evaluator.workspace)
         self.on_ground = ground_points(contacts.points)
-        self.targets = planted_targets(contacts, contact_positions(kin, Q, contacts.points), motion.key_mask,
+        at_keys = contact_positions(kin, Q, contacts.points, data=self.evaluator.workspace.data)  # no new pin.Data
+        self.targets = planted_targets(contacts, at_keys, motion.key_mask,
                                        self.up, surface_heights(kin, contacts.points))
         self.h = 1.0 / self.fps
         self.ell = options.distribution.length_scale_m

@@ -23,7 +23,8 @@ from modan_usd.solvers.motion.pass_kernels import (
     step_extents,
 )
 from modan_usd.solvers.motion.projection import ConstraintRows
-from modan_usd.solvers.motion.relaxation import com_shift, merit
+from modan_usd.solvers.motion.relaxation import merit
+from modan_usd.solvers.motion.root_correction import com_shift
 from modan_usd.solvers.motion.root_kernels import excess_rows, point_rows, root_blocks
 from modan_usd.solvers.motion.root_step import STENCIL, _stencil_blocks, _stencil_system, torque_sensitivity
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from modan_usd.solvers.motion.relaxation import com_shift
+from modan_usd.solvers.motion.root_correction import com_shift
 from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import absorbed_inverse, root_sensitivity, root_step, root_step_normal
 

@@ -20,14 +20,12 @@ from modan_usd.solvers.motion.contacts import (
 )
 from modan_usd.solvers.motion.correction import acceleration_correction
 from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
-from modan_usd.solvers.motion.friction import edge_columns
 from modan_usd.solvers.motion.integration import HeldIntegrator
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
 from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_excess, repair_torque_limits
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
-from modan_usd.solvers.motion.packing import packed_order
 from modan_usd.solvers.motion.pass_kernels import (
     all_finite,
     merit_sums,
@@ -38,9 +36,7 @@ from modan_usd.solvers.motion.pass_kernels import (
 )
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
-from modan_usd.solvers.motion.root_kernels import excess_rows, point_rows, shift_matrices
-from modan_usd.solvers.motion.root_normal import root_normal
-from modan_usd.solvers.motion.root_step import root_step_normal, torque_sensitivity
+from modan_usd.solvers.motion.root_correction import root_correction
 from modan_usd.solvers.motion.tail import TAIL_GATE, tail_boost
 
 MINOR_JOINT_SHARE = 0.01  # largest joint change over largest root change below which a segment skips (a, 0)
@@ -57,17 +53,6 @@ def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> 
     """
     force, torque, over = merit_sums(ev.root_residual, ev.torque_excess)  # NumPy's np.sum of each, bit for bit
     return float(force + torque / length_scale_m ** 2 + over * (excess_weight / length_scale_m) ** 2)
-
-
-def com_shift(rho: np.ndarray) -> np.ndarray:
-    """(F, 6, 6) ``S = [[I, [rho]x], [0, I]]``: a point's move and a turn about it, as the root origin's.
-
-    A move ``u_lin`` of the point at ``rho`` (F, 3, world) from the root origin and a turn ``u_ang`` about
-    it move the origin by ``u_lin + rho x u_ang`` and turn it the same.
-    """
-    S = np.empty((rho.shape[0], 6, 6))
-    shift_matrices(np.asarray(rho, dtype=float), S)
-    return S
 
 
 @dataclass(frozen=True)
@@ -168,44 +153,8 @@ class Relaxation:
             da = acceleration_correction(ev.delta, sw.M, sw.factor, rows, planted, opt.dynamics)
             dx = self.integrator.solve(h * h * da, self.joint_weights)
         if self.layout.has_free_root:
-            dx[:, self.root] = self._root_correction(ev, saturated[:, self.joints])
+            dx[:, self.root] = root_correction(self, ev, saturated[:, self.joints])
         return dx
-
-    def _root_correction(self, ev: Evaluation, saturated: np.ndarray) -> np.ndarray:
-        opt, sw, dist, root = self.options, ev.sweep, ev.distribution, self.root
-        F, h = self.Q.shape[0], self.h
-        reg = opt.distribution.regularization
-        # the step moves the point of the root frame at the centre of mass and turns the root about it
-        # (the root's finite differences are taken there, see finite_differences.root_at_com): the root
-        # origin's change is ``S u``, ``S = [[I, [rho]x], [0, I]]``, ``rho`` the CoM seen from the origin
-        rho = (sw.com - sw.p_root) * self.evaluator.flight[:, None]
-        gamma = opt.proximity if opt.proximity is not None else (1e-4 if opt.keys == "keep" else 3e-3)
-        gamma *= self.damping
-        H, P, inner, A = (np.empty((F, 6, 6)) for _ in range(4))
-        g = np.empty((F, 6))
-        root_normal(sw.R_root, rho, np.ascontiguousarray(sw.M[:, root, root]), dist.root_columns,
-                    np.ascontiguousarray(dist.free_sets), self.evaluator.weights, reg,
-                    np.ascontiguousarray(ev.delta[:, root]), opt.stance_damping * self.in_contact, gamma, h,
-                    H, g, P, inner, A)
-        frames = np.flatnonzero(saturated.any(axis=1))
-        if frames.size:
-            # torque-excess rows of the saturated joints, compressed to the most any frame has
-            order, keep = packed_order(saturated[frames])
-            scale = opt.excess_weight / self.ell
-            rows = self.joint_v[order]  # each packed row's velocity index: only those rows are computed
-            J_rows = np.empty((frames.size,) + dist.Jc.shape[1:3] + (rows.shape[1],))
-            point_rows(dist.Jc, frames, rows, J_rows)  # the Jacobians' columns of those rows, read in place
-            T_f = torque_sensitivity(sw.M, self.layout.root_v, edge_columns(J_rows, dist.edge_dirs[frames]),
-                                     dist.root_columns[frames], dist.free_sets[frames], self.evaluator.weights, reg,
-                                     inner=inner[frames], rows=rows, frames=frames)
-            T = (T_f * (keep[..., None] * scale)) @ A[frames]
-            x = np.empty(rows.shape)
-            excess_rows(ev.torque_excess, frames, rows, keep, scale, x)
-            Tt = T.transpose(0, 2, 1)
-            H[frames] += Tt @ T / h ** 4
-            g[frames] += (Tt @ x[..., None])[..., 0] / h ** 2
-        u = root_step_normal(H, g, self.held, proximity=P)
-        return (com_shift(rho) @ u[..., None])[..., 0]
 
     # ----------------------------------------------------------------- applying a step
 

@@ -1,6 +1,6 @@
 """Compiled gathers of the root correction (numba): the rows of the saturated joints, without copies.
 
-The root step's torque-limit rows (:meth:`.relaxation.Relaxation._root_correction`) read a few
+The root step's torque-limit rows (:func:`.root_correction.root_correction`) read a few
 entries of large per-frame arrays (``M``, the contact Jacobians, the torque excess) on the frames
 with a saturated joint; NumPy's ``a[frames]`` then ``take_along_axis`` copied every such frame
 whole first. The kernels read the entries in place: pure copies (and the same two products of
@@ -77,7 +77,7 @@ def excess_rows(excess: np.ndarray, frames: np.ndarray, rows: np.ndarray, keep: 
 
 @njit(cache=True, nogil=True)
 def shift_matrices(rho: np.ndarray, out: np.ndarray) -> None:
-    """(F, 6, 6) ``[[I, [rho]x], [0, I]]`` of (F, 3) ``rho`` (see :func:`.relaxation.com_shift`)."""
+    """(F, 6, 6) ``[[I, [rho]x], [0, I]]`` of (F, 3) ``rho`` (see :func:`.root_correction.com_shift`)."""
     for f in range(rho.shape[0]):
         out[f, :, :] = 0.0
         for i in range(6):

@@ -11,7 +11,7 @@ in the active set, the root step's rows in world axes are
     r   = Ad W delta_r,
 
 with ``Ad = diag(R, R)`` and ``A = Ad^T S``, ``S = [[I, [rho]x], [0, I]]``
-(:func:`.relaxation.com_shift`). ``Ad`` is orthogonal, so the blocks
+(:func:`.root_correction.com_shift`). ``Ad`` is orthogonal, so the blocks
 :func:`.root_step.root_step_normal` needs are, without forming the rows,
 
     H = A^T (X^T X + beta_i Y^T Y) A / h^4,    g = A^T X^T W delta_r / h^2,

@@ -16,12 +16,12 @@ from modan_usd.solvers.motion.dynamics import DynamicsWorkspace, root_wrench_wor
 from modan_usd.solvers.motion.rotations import cross
 from modan_usd.solvers.motion.small_products import gemv_row
 from modan_usd.solvers.motion.sweep_kernels import (
-    copy_frames,
-    match_frames,
     quaternion_matrices,
     root_com,
+    root_placements,
     rotated_quaternion_matrices,
 )
+from modan_usd.solvers.motion.sweep_slots import SlotBuffers, plan_frames, pull_inertia, pull_points, store_rows
 
 
 def close(a: np.ndarray, b: np.ndarray) -> bool:
@@ -87,13 +87,28 @@ def test_root_wrench_world_is_the_numpy_expression():
     assert close(root_wrench_world(rows, R, p, c), expected)
 
 
-def test_copy_frames_copies_the_given_frames_only():
+def test_pulls_copy_the_given_frames_only():
     rng = np.random.default_rng(2)
-    src, dst = rng.normal(size=(7, 4, 5)), np.zeros((7, 4, 5))
-    frames = np.array([6, 1, 3])
-    copy_frames(src.reshape(7, -1), dst.reshape(7, -1), frames)
-    assert np.array_equal(dst[frames], src[frames])
-    assert not dst[[0, 2, 4, 5]].any()
+    F = 7
+    src = [rng.normal(size=(F,) + shape) for shape in ((4, 3, 5), (4, 3), (3, 3), (3,), (3,))]
+    dst = [np.zeros_like(a) for a in src]
+    frames = np.array([1, 3, 6])
+    pull_points(frames, *src, *dst)
+    for a, b in zip(src, dst, strict=True):
+        assert np.array_equal(b[frames], a[frames]) and not b[[0, 2, 4, 5]].any()
+    src = [rng.normal(size=(F, 5, 5)), rng.normal(size=(F, 5, 5)), rng.normal(size=(F, 5)), rng.normal(size=(F, 5, 5))]
+    dst = [np.zeros_like(a) for a in src]
+    flags = [np.zeros(F, dtype=bool) for _ in range(3)]
+    flags[0][[1, 3]], flags[1][[3, 5]], flags[2][[0]] = True, True, True
+    expected = [np.where(flags[k][:, None, None] if a.ndim == 3 else flags[k][:, None], a, 0.0)
+                for k, a in zip((0, 1, 1, 2), src, strict=True)]
+    pull_inertia(*src, *dst, *flags)
+    for a, b in zip(expected, dst, strict=True):
+        assert np.array_equal(a, b)
+    assert not any(f.any() for f in flags)
+    Q, Q_rad = rng.normal(size=(F, 4)), np.full((F, 4), np.nan)
+    store_rows(Q, Q_rad, np.array([0, 4]), np.array([2]))
+    assert np.array_equal(Q_rad[[0, 2, 4]], Q[[0, 2, 4]]) and np.isnan(Q_rad[[1, 3, 5, 6]]).all()
 
 
 def test_rotated_quaternion_matrices_are_numpys_product():
@@ -105,17 +120,65 @@ def test_rotated_quaternion_matrices_are_numpys_product():
         assert close(rotated_quaternion_matrices(T, quat), T @ quaternion_matrices(quat))
 
 
-def test_match_frames_is_the_row_comparison():
+def test_root_placements_are_the_numpy_expressions():
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 21, 300):
+        T = _rotations(rng, 1)[0] if n != 2 else rng.normal(size=(3, 3))
+        t = rng.normal(size=3)
+        Q = rng.normal(size=(n, 9)) * 10.0 ** rng.uniform(-3, 3, size=(n, 9))
+        Q[:, 3:7] /= np.linalg.norm(Q[:, 3:7], axis=1, keepdims=True)
+        frames = np.flatnonzero(rng.random(n) < 0.7)
+        R, p = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        root_placements(T, t, Q, frames, R, p)
+        assert np.array_equal(R[frames], rotated_quaternion_matrices(T, np.ascontiguousarray(Q[frames, 3:7])))
+        assert close(R[frames], T @ quaternion_matrices(np.ascontiguousarray(Q[frames, 3:7])))
+        assert close(p[frames], t + Q[frames][:, 0:3] @ T.T)
+        assert np.array_equal(p[frames], t + Q[frames][:, 0:3] @ T.T)  # this host's OpenBLAS
+        rest = np.setdiff1d(np.arange(n), frames)
+        assert not R[rest].any() and not p[rest].any()
+
+
+def test_plan_frames_is_the_row_comparison():
     rng = np.random.default_rng(8)
-    Q = rng.normal(size=(9, 5))
+    F = 9
+    Q = rng.normal(size=(F, 5))
     here, there = Q.copy(), Q.copy()
     here[[1, 4, 7]] += 1.0
     here[2, 3] = np.nan
     there[[4, 2]] += 1.0
     Q[8, 0] = np.nan  # NaN equals nothing
+    other_inv, other_fac = rng.random(F) < 0.5, rng.random(F) < 0.5
     for other in (there, None):
-        kept, copied = np.empty(9, dtype=bool), np.empty(9, dtype=bool)
-        match_frames(Q, here, here if other is None else other, other is not None, kept, copied)
-        expected = (Q == here).all(axis=1)
-        assert np.array_equal(kept, expected)
-        assert np.array_equal(copied, ~expected & (Q == other).all(axis=1) if other is not None else np.zeros(9, bool))
+        flags = [rng.random(F) < 0.5 for _ in range(5)]
+        before = [f.copy() for f in flags]
+        fresh, pulled = np.empty(F, dtype=np.int64), np.empty(F, dtype=np.int64)
+        n_fresh, n_pulled = plan_frames(Q, here, here if other is None else other, other is not None, other_inv,
+                                        other_fac, *flags, fresh, pulled)
+        kept = (Q == here).all(axis=1)
+        copied = ~kept & (Q == other).all(axis=1) if other is not None else np.zeros(F, bool)
+        assert np.array_equal(fresh[:n_fresh], np.flatnonzero(~kept & ~copied))
+        assert np.array_equal(pulled[:n_pulled], np.flatnonzero(copied))
+        inverted, factored, pull_M, pull_U, pull_Minv = flags
+        for now, was, on_copy in ((inverted, before[0], other_inv), (factored, before[1], other_fac),
+                                  (pull_M, before[2], True), (pull_U, before[3], other_fac),
+                                  (pull_Minv, before[4], other_inv)):
+            assert np.array_equal(now, np.where(kept, was, np.where(copied, on_copy, False)))
+
+
+def test_slot_buffers_owe_the_pulled_inertia_until_settled():
+    rng = np.random.default_rng(4)
+    F, nq, nv = 5, 4, 3
+    a, b = SlotBuffers(F, nq, nv, 2, 1), SlotBuffers(F, nq, nv, 2, 1)
+    Q = rng.normal(size=(F, nq))
+    a.Q_rad[:] = Q
+    a.M[:], a.U[:], a.D[:], a.Minv[:] = (rng.normal(size=x.shape) for x in (a.M, a.U, a.D, a.Minv))
+    a.factored[[0, 1]], a.inverted[[1]] = True, True
+    Q2 = Q.copy()
+    Q2[3:] += 1.0
+    fresh, pulled = b.plan(Q2, a)
+    assert np.array_equal(fresh, [3, 4]) and np.array_equal(pulled, [0, 1, 2])
+    assert np.array_equal(b.factored, [1, 1, 0, 0, 0]) and np.array_equal(b.inverted, [0, 1, 0, 0, 0])
+    b.drop_inverse(np.array([0]))
+    b.settle()
+    assert np.array_equal(b.M[:3], a.M[:3]) and np.array_equal(b.U[1], a.U[1]) and np.array_equal(b.Minv[1], a.Minv[1])
+    assert np.array_equal(b.U[0], np.eye(nv)) and not b.pull_M.any() and b.source is None

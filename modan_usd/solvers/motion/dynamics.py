@@ -40,12 +40,12 @@ from modan_usd.solvers.motion.inertia_factor import InertiaFactor, decompose, tr
 from modan_usd.solvers.motion.rotations import skew
 from modan_usd.solvers.motion.sweep_kernels import (
     contact_points,
-    copy_frames,
-    match_frames,
     root_com,
+    root_placements,
     root_wrench,
     rotated_quaternion_matrices,
 )
+from modan_usd.solvers.motion.sweep_slots import SlotBuffers, pull_points, store_rows
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
 
@@ -63,10 +63,11 @@ class Sweep:
         com: (F, 3) centre of mass, m.
         inverse: Computes ``M^-1`` on first use (see :attr:`Minv`), or None without inertia.
         factorize: Computes the factors of ``M`` on first use (see :attr:`factor`), or None without inertia.
+        settle: Completes ``M`` (the frames still to copy from the other slot) before it is read, or None.
     """
 
     g: np.ndarray
-    M: np.ndarray | None
+    inertia: np.ndarray | None
     J_points: np.ndarray
     p_points: np.ndarray
     R_root: np.ndarray
@@ -74,6 +75,14 @@ class Sweep:
     com: np.ndarray
     inverse: Callable[[], np.ndarray] | None = field(default=None, repr=False)
     factorize: Callable[[], InertiaFactor] | None = field(default=None, repr=False)
+    settle: Callable[[], None] | None = field(default=None, repr=False)
+
+    @property
+    def M(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
+        """(F, nv, nv) joint-space inertia, or None when not asked for."""
+        if self.settle is not None:
+            self.settle()
+        return self.inertia
 
     @property
     def Minv(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
@@ -92,26 +101,7 @@ class Sweep:
         return None if self.factorize is None else self.factorize()
 
 
-class _SlotBuffers:
-    """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at.
-
-    ``J_joints`` and ``P_joints`` hold each frame's joint Jacobians ``data.J`` (world axes at the origin)
-    and joint placements (:func:`.joint_table` rows), from which the contact points' follow;
-    ``inverted`` marks the frames whose ``Minv`` is computed, ``factored`` those whose ``U, D`` are.
-    """
-
-    PER_Q = ("M", "J_points", "p_points", "R_root", "p_root", "com")  # what a frame's q alone gives
-
-    def __init__(self, F: int, nq: int, nv: int, nj: int, P: int, *, inertia: bool = True) -> None:
-        self.Q_rad = np.full((F, nq), np.nan)
-        n = nv if inertia else 0
-        self.M, self.Minv = np.empty((F, n, n)), np.empty((F, n, n))
-        self.inverted = np.zeros(F, dtype=bool)
-        self.U, self.D = np.broadcast_to(np.eye(n), (F, n, n)).copy(), np.empty((F, n))
-        self.factored = np.zeros(F, dtype=bool)
-        self.J_joints, self.P_joints = np.empty((F, 6, nv)), np.empty((F, nj, 12))
-        self.J_points, self.p_points = np.empty((F, P, 3, nv)), np.empty((F, P, 3))
-        self.R_root, self.p_root, self.com = np.empty((F, 3, 3)), np.empty((F, 3)), np.empty((F, 3))
+_SlotBuffers = SlotBuffers  # the name before it moved to :mod:`.sweep_slots`
 
 
 class DynamicsWorkspace:
@@ -149,31 +139,29 @@ class DynamicsWorkspace:
                 if s > 0:
                     support[k, model.joints[s].idx_v:model.joints[s].idx_v + model.joints[s].nv] = True
         self._point_support = np.ascontiguousarray(support[self.point_link])
-        self._slots: dict[tuple[int, int], _SlotBuffers] = {}
+        self._slots: dict[tuple[int, int], SlotBuffers] = {}
         self._subtree, self._parents = tree_structure(model)
         self._root_v = int(kin.idx_v[0]) if kin.character.links[0].joint_type == "free" else -1
 
-    def _buffers(self, slot: int, F: int) -> _SlotBuffers:
+    def _buffers(self, slot: int, F: int) -> SlotBuffers:
         # fresh (F, nv, nv) arrays cost page faults every call; reuse one set per slot
         key = (slot, F)
         if key not in self._slots:
-            self._slots[key] = _SlotBuffers(F, self.kin.nq, self.kin.nv, self.model.njoints, len(self.points))
+            self._slots[key] = SlotBuffers(F, self.kin.nq, self.kin.nv, self.model.njoints, len(self.points))
         return self._slots[key]
 
     def forget(self, slot: int | None = None) -> None:
         """Drop what a slot (or every slot) remembers, so that its next sweep recomputes every frame."""
         for (s, _), buffers in self._slots.items():
-            if slot is None or s == slot:
+            if slot is None or s == slot:  # M stays (an earlier sweep's may still be read), owed or not
                 buffers.Q_rad.fill(np.nan)
-                buffers.inverted.fill(False)
-                buffers.factored.fill(False)
+                buffers.drop_inverse(slice(None))
 
     def forget_inverse(self, slot: int, frames: np.ndarray) -> None:
         """Drop the ``M^-1`` and the factors of some frames (mask) of a slot, so that their next use recomputes them."""
         for (s, _), buffers in self._slots.items():
             if s == slot:
-                buffers.inverted[frames] = False
-                buffers.factored[frames] = False
+                buffers.drop_inverse(frames)
 
     def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0,
               g_from: tuple[np.ndarray, np.ndarray] | None = None) -> Sweep:
@@ -203,7 +191,7 @@ class DynamicsWorkspace:
         F, nv = Q.shape[0], self.kin.nv
         g = np.empty((F, nv))
         if not inertia:
-            buf = _SlotBuffers(F, self.kin.nq, nv, self.model.njoints, len(self.points), inertia=False)
+            buf = SlotBuffers(F, self.kin.nq, nv, self.model.njoints, len(self.points), inertia=False)
             for i in range(F):
                 g[i] = pin.rnea(model, data, Q[i], V[i], A[i])
                 pin.computeJointJacobians(model, data, Q[i])
@@ -214,33 +202,32 @@ class DynamicsWorkspace:
         buf = self._buffers(slot, F)
         M = buf.M
         other = self._slots.get((1 - slot, F))
-        kept, copied = np.empty(F, dtype=bool), np.empty(F, dtype=bool)
-        match_frames(Q, buf.Q_rad, buf.Q_rad if other is None else other.Q_rad, other is not None, kept, copied)
+        if other is not None:
+            other.settle()  # what the other slot still owes is in this one's arrays, about to be overwritten
+        fresh, pulled = buf.plan(Q, other)
         world = pin.Convention.WORLD
         rnea, crba = pin.rnea, pin.crba
+        rows_q = list(Q)  # row views, made in one call
         if g_from is None:
-            todo = range(F)
+            for i, (q, v, a) in enumerate(zip(rows_q, V, A, strict=True)):
+                g[i] = rnea(model, data, q, v, a)
         else:
             same = g_from[0]
             g[same] = g_from[1][same]
-            todo = np.flatnonzero(~same).tolist()
-        for i in todo:
-            g[i] = rnea(model, data, Q[i], V[i], A[i])
-        fresh = np.flatnonzero(~kept & ~copied)
+            for i in np.flatnonzero(~same).tolist():
+                g[i] = rnea(model, data, rows_q[i], V[i], A[i])
         # crba in world convention also computes the joint placements and Jacobians
         # (bit for bit computeJointJacobians'), which the contact points' read
         if self._direct:
             J_joints, P_joints, J_data, rows = buf.J_joints, buf.P_joints, self._J_data, self._joint_rows
             for i in fresh.tolist():
-                M[i] = crba(model, data, Q[i], world)
+                M[i] = crba(model, data, rows_q[i], world)
                 J_joints[i] = J_data
                 P_joints[i] = rows
         else:
             for i in fresh.tolist():
-                M[i] = crba(model, data, Q[i], world)
+                M[i] = crba(model, data, rows_q[i], world)
                 self._keep_placements(buf, i)
-        buf.inverted[fresh] = False
-        buf.factored[fresh] = False
         if fresh.size:
             self._fill_points(buf, Q, fresh)
             r = self._root_v
@@ -248,21 +235,15 @@ class DynamicsWorkspace:
                 root_com(M, buf.R_root, buf.p_root, r, fresh, buf.com)
             else:  # no free root: the centre of mass is not read off M; the root origin stands for it
                 buf.com[fresh] = buf.p_root[fresh]
-        pulled = np.flatnonzero(copied)
-        if pulled.size:
-            for name in _SlotBuffers.PER_Q:
-                _copy(getattr(other, name), getattr(buf, name), pulled)
-            _copy(other.Minv, buf.Minv, pulled[other.inverted[pulled]])
-            buf.inverted[pulled] = other.inverted[pulled]
-            have = pulled[other.factored[pulled]]
-            _copy(other.U, buf.U, have)
-            _copy(other.D, buf.D, have)
-            buf.factored[pulled] = other.factored[pulled]
-        buf.Q_rad[~kept] = Q[~kept]
+        if pulled.size:  # what a trial reads at once; M, its factors and inverse when first read (buf.settle)
+            pull_points(pulled, other.J_points, other.p_points, other.R_root, other.p_root, other.com,
+                        buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com)
+        store_rows(Q, buf.Q_rad, fresh, pulled)
         return Sweep(g, M, buf.J_points, buf.p_points, buf.R_root, buf.p_root, buf.com,
-                     inverse=lambda: self._inverse(buf, Q), factorize=lambda: self._factor(buf, Q))
+                     inverse=lambda: self._inverse(buf, Q), factorize=lambda: self._factor(buf, Q),
+                     settle=buf.settle)
 
-    def _keep_placements(self, buf: _SlotBuffers, i: int) -> None:
+    def _keep_placements(self, buf: SlotBuffers, i: int) -> None:
         """Store frame ``i``'s joint Jacobians and placements (or, off the joints, its link Jacobians)."""
         if self._direct:
             buf.J_joints[i] = self._J_data
@@ -275,9 +256,15 @@ class DynamicsWorkspace:
             buf.J_links[i, k] = pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
         buf.P_links[i] = self._frame_rows[self.link_frames]  # getFrameJacobian also wrote data.oMf
 
-    def _fill_points(self, buf: _SlotBuffers, Q: np.ndarray, frames: np.ndarray) -> None:
+    def _fill_points(self, buf: SlotBuffers, Q: np.ndarray, frames: np.ndarray) -> None:
         """Contact points, root placements of some frames into the buffers."""
-        buf.R_root[frames], buf.p_root[frames] = self._root_placements(Q[frames])
+        link = self.kin.character.links[0]
+        if link.joint_type == "free":
+            T_rest = link.T_parent_joint
+            root_placements(np.ascontiguousarray(T_rest[:3, :3]), np.ascontiguousarray(T_rest[:3, 3]), Q, frames,
+                            buf.R_root, buf.p_root)
+        else:
+            buf.R_root[frames], buf.p_root[frames] = self._root_placements(Q[frames])
         if self._direct:
             contact_points(buf.J_joints, buf.P_joints, self._point_joint, self.point_local, self._point_support,
                            frames, buf.J_points, buf.p_points)
@@ -288,20 +275,22 @@ class DynamicsWorkspace:
         buf.p_points[frames] = offsets + T[..., :3, 3]
         buf.J_points[frames] = Jl[:, :, :3] - skew(offsets) @ Jl[:, :, 3:]
 
-    def _inverse(self, buf: _SlotBuffers, Q: np.ndarray) -> np.ndarray:
+    def _inverse(self, buf: SlotBuffers, Q: np.ndarray) -> np.ndarray:
         """``buf.Minv``, computing the frames not yet inverted (``buf`` must still hold ``Q``)."""
         if not (Q == buf.Q_rad).all():
             raise RuntimeError("this sweep's slot was swept again since: its M^-1 is gone")
+        buf.settle()
         model, data = self.model, self.data
         for i in np.flatnonzero(~buf.inverted).tolist():
             buf.Minv[i] = pin.computeMinverse(model, data, Q[i])
         buf.inverted[:] = True
         return buf.Minv
 
-    def _factor(self, buf: _SlotBuffers, Q: np.ndarray) -> InertiaFactor:
+    def _factor(self, buf: SlotBuffers, Q: np.ndarray) -> InertiaFactor:
         """The factors of ``buf.M``, factoring the frames not yet factored (``buf`` must still hold ``Q``)."""
         if not (Q == buf.Q_rad).all():
             raise RuntimeError("this sweep's slot was swept again since: its factors are gone")
+        buf.settle()
         todo = np.flatnonzero(~buf.factored)
         if todo.size:
             decompose(buf.M, self._subtree, self._parents, todo, buf.U, buf.D)
@@ -341,10 +330,3 @@ def root_wrench_world(rows_local: np.ndarray, R_root: np.ndarray, p_root: np.nda
     root_wrench(rows_local, R_root, p_root, com, out)  # the NumPy products' arithmetic in one pass
     return out
 
-
-def _copy(src: np.ndarray, dst: np.ndarray, frames: np.ndarray) -> None:
-    """``dst[frames] = src[frames]`` for contiguous (F, ...) buffers, without a temporary."""
-    if not (src.flags.c_contiguous and dst.flags.c_contiguous):
-        dst[frames] = src[frames]
-    elif frames.size:
-        copy_frames(src.reshape(src.shape[0], -1), dst.reshape(dst.shape[0], -1), frames)

@@ -91,6 +91,43 @@ def rotated_quaternion_matrices(T: np.ndarray, quat: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, nogil=True)
+def root_placements(T: np.ndarray, t: np.ndarray, Q: np.ndarray, frames: np.ndarray, R_out: np.ndarray,
+                    p_out: np.ndarray) -> None:
+    """A free root's world rotation and position on some frames, written in place.
+
+    ``R_out[f] = T R(q_f)`` (:func:`rotated_quaternion_matrices` of ``Q[f, 3:7]``) and
+    ``p_out[f] = t + T Q[f, 0:3]``, each entry of the product ``fma(x_2, T_j2, fma(x_1, T_j1, x_0 T_j0))``
+    as NumPy's ``Q[:, 0:3] @ T.T`` (``dgemm``) rounds it (tested bit for bit).
+
+    Args:
+        T: (3, 3) rotation of the root joint's placement.
+        t: (3,) its translation, m.
+        Q: (F, nq) configurations (the root's position, then its quaternion x, y, z, w, first).
+        frames: Frame indices to compute.
+        R_out: (F, 3, 3) written on ``frames``.
+        p_out: (F, 3) written on ``frames``, m.
+    """
+    R = np.empty((3, 3))
+    for f in frames:
+        x, y, z, w = Q[f, 3], Q[f, 4], Q[f, 5], Q[f, 6]
+        R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+        R[0, 1] = 2.0 * (x * y - z * w)
+        R[0, 2] = 2.0 * (x * z + y * w)
+        R[1, 0] = 2.0 * (x * y + z * w)
+        R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+        R[1, 2] = 2.0 * (y * z - x * w)
+        R[2, 0] = 2.0 * (x * z - y * w)
+        R[2, 1] = 2.0 * (y * z + x * w)
+        R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+        for i in range(3):
+            for j in range(3):
+                R_out[f, i, j] = fma(T[i, 2], R[2, j], fma(T[i, 1], R[1, j], T[i, 0] * R[0, j]))
+        x0, x1, x2 = Q[f, 0], Q[f, 1], Q[f, 2]
+        for j in range(3):
+            p_out[f, j] = t[j] + fma(x2, T[j, 2], fma(x1, T[j, 1], x0 * T[j, 0]))
+
+
+@njit(cache=True, nogil=True)
 def root_com(M: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, root_v: int, frames: np.ndarray,
              com: np.ndarray) -> None:
     """Centre of mass of some frames from the root block of ``M`` (``M[3:6, 0:3] = m [c]x``, root frame).
@@ -115,14 +152,6 @@ def root_com(M: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, root_v: int,
 
 
 @njit(cache=True, nogil=True)
-def copy_frames(src: np.ndarray, dst: np.ndarray, frames: np.ndarray) -> None:
-    """``dst[f] = src[f]`` for ``f`` in ``frames``, (F, n) arrays (one pass, no temporary)."""
-    for f in frames:
-        for k in range(src.shape[1]):
-            dst[f, k] = src[f, k]
-
-
-@njit(cache=True, nogil=True)
 def root_wrench(rows: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, com: np.ndarray,
                 out: np.ndarray) -> None:
     """:func:`.dynamics.root_wrench_world` in one pass (``R x`` as NumPy's ``@``, the cross product as ``np.cross``)."""
@@ -137,30 +166,3 @@ def root_wrench(rows: np.ndarray, R_root: np.ndarray, p_root: np.ndarray, com: n
         for i in range(3):
             out[f, 3 + i] = gemv_row(R[i, 0], R[i, 1], R[i, 2], rows[f, 3], rows[f, 4], rows[f, 5]) + moment[i]
 
-
-@njit(cache=True, nogil=True)
-def match_frames(Q: np.ndarray, Q_here: np.ndarray, Q_other: np.ndarray, has_other: bool, kept: np.ndarray,
-                 copied: np.ndarray) -> None:
-    """Which frames' ``q`` equal (bit for bit, NaN never) the ones a slot and the other slot were swept at.
-
-    ``kept = (Q == Q_here).all(axis=1)``, ``copied = ~kept & (Q == Q_other).all(axis=1)`` (all False
-    without ``has_other``).
-
-    Args:
-        Q: (F, nq) configurations.
-        Q_here: (F, nq) those of this slot's last sweep.
-        Q_other: (F, nq) those of the other slot's (read with ``has_other`` only).
-        has_other: Whether the other slot exists.
-        kept: (F,) written.
-        copied: (F,) written.
-    """
-    for f in range(Q.shape[0]):
-        same = True
-        for k in range(Q.shape[1]):
-            same &= Q[f, k] == Q_here[f, k]
-        kept[f] = same
-        other = has_other and not same
-        if other:
-            for k in range(Q.shape[1]):
-                other &= Q[f, k] == Q_other[f, k]
-        copied[f] = other

@@ -16,12 +16,20 @@ from modan_usd.solvers.motion.dynamics import DynamicsWorkspace, root_wrench_wor
 from modan_usd.solvers.motion.rotations import cross
 from modan_usd.solvers.motion.small_products import gemv_row
 from modan_usd.solvers.motion.sweep_kernels import (
+    contact_points,
     quaternion_matrices,
     root_com,
     root_placements,
     rotated_quaternion_matrices,
 )
-from modan_usd.solvers.motion.sweep_slots import SlotBuffers, plan_frames, pull_inertia, pull_points, store_rows
+from modan_usd.solvers.motion.sweep_slots import (
+    SlotBuffers,
+    missing_frames,
+    plan_frames,
+    pull_inertia,
+    pull_points,
+    store_rows,
+)
 
 
 def close(a: np.ndarray, b: np.ndarray) -> bool:
@@ -182,3 +190,39 @@ def test_slot_buffers_owe_the_pulled_inertia_until_settled():
     b.settle()
     assert np.array_equal(b.M[:3], a.M[:3]) and np.array_equal(b.U[1], a.U[1]) and np.array_equal(b.Minv[1], a.Minv[1])
     assert np.array_equal(b.U[0], np.eye(nv)) and not b.pull_M.any() and b.source is None
+
+
+def test_contact_points_are_the_numpy_expression():
+    """``p = R x + t`` and, on the support columns, ``J_lin - p x w`` entry by entry as NumPy computes them."""
+    rng = np.random.default_rng(6)
+    F, n, P, nv = 6, 4, 5, 11
+    J, links = rng.normal(size=(F, 6, nv)), rng.normal(size=(F, n, 12))
+    point_link, local = rng.integers(0, n, size=P), rng.normal(size=(P, 3))
+    support = rng.random((P, nv)) < 0.6
+    frames = np.array([0, 2, 5])
+    J_out, p_out = np.full((F, P, 3, nv), 7.0), np.full((F, P, 3), 7.0)
+    contact_points(J, links, point_link, local, support, frames, J_out, p_out)
+    row = links[frames][:, point_link]  # (T, P, 12)
+    x0, x1, x2 = local[:, 0], local[:, 1], local[:, 2]
+    p = np.stack([row[..., d] * x0 + row[..., 3 + d] * x1 + row[..., 6 + d] * x2 + row[..., 9 + d]
+                  for d in range(3)], -1)
+    assert np.array_equal(p_out[frames], p)
+    Jf = J[frames][:, None]  # (T, 1, 6, nv)
+    p0, p1, p2 = (p[..., d, None] for d in range(3))
+    lin = np.stack([Jf[:, :, 0] - (p1 * Jf[:, :, 5] - p2 * Jf[:, :, 4]),
+                    Jf[:, :, 1] - (p2 * Jf[:, :, 3] - p0 * Jf[:, :, 5]),
+                    Jf[:, :, 2] - (p0 * Jf[:, :, 4] - p1 * Jf[:, :, 3])], 2)
+    assert np.array_equal(J_out[frames], np.where(support[None, :, None, :], lin, 0.0))
+    assert (J_out[[1, 3, 4]] == 7.0).all() and (p_out[[1, 3, 4]] == 7.0).all()
+
+
+def test_missing_frames_is_the_row_check_and_flatnonzero():
+    rng = np.random.default_rng(3)
+    Q = rng.normal(size=(6, 4))
+    done = rng.random(6) < 0.5
+    todo = np.empty(6, dtype=np.int64)
+    n = missing_frames(Q, Q.copy(), done, todo)
+    assert np.array_equal(todo[:n], np.flatnonzero(~done))
+    other = Q.copy()
+    other[4, 1] = np.nan
+    assert missing_frames(Q, other, done, todo) == -1

@@ -45,7 +45,7 @@ from modan_usd.solvers.motion.sweep_kernels import (
     root_wrench,
     rotated_quaternion_matrices,
 )
-from modan_usd.solvers.motion.sweep_slots import SlotBuffers, pull_points, store_rows
+from modan_usd.solvers.motion.sweep_slots import SlotBuffers, missing_frames, pull_points, store_rows
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
 
@@ -277,23 +277,24 @@ class DynamicsWorkspace:
 
     def _inverse(self, buf: SlotBuffers, Q: np.ndarray) -> np.ndarray:
         """``buf.Minv``, computing the frames not yet inverted (``buf`` must still hold ``Q``)."""
-        if not (Q == buf.Q_rad).all():
+        n = missing_frames(Q, buf.Q_rad, buf.inverted, buf.todo)
+        if n < 0:
             raise RuntimeError("this sweep's slot was swept again since: its M^-1 is gone")
         buf.settle()
         model, data = self.model, self.data
-        for i in np.flatnonzero(~buf.inverted).tolist():
+        for i in buf.todo[:n].tolist():
             buf.Minv[i] = pin.computeMinverse(model, data, Q[i])
         buf.inverted[:] = True
         return buf.Minv
 
     def _factor(self, buf: SlotBuffers, Q: np.ndarray) -> InertiaFactor:
         """The factors of ``buf.M``, factoring the frames not yet factored (``buf`` must still hold ``Q``)."""
-        if not (Q == buf.Q_rad).all():
+        n = missing_frames(Q, buf.Q_rad, buf.factored, buf.todo)
+        if n < 0:
             raise RuntimeError("this sweep's slot was swept again since: its factors are gone")
         buf.settle()
-        todo = np.flatnonzero(~buf.factored)
-        if todo.size:
-            decompose(buf.M, self._subtree, self._parents, todo, buf.U, buf.D)
+        if n:
+            decompose(buf.M, self._subtree, self._parents, buf.todo[:n], buf.U, buf.D)
             buf.factored[:] = True
         return InertiaFactor(buf.U, buf.D, self._subtree, self._parents)
 

@@ -61,8 +61,9 @@ def tangent_steps(kin: KinematicModel, Q: np.ndarray) -> np.ndarray:
     model = kin.model
     Q = np.asarray(Q, dtype=float)
     out = np.empty((Q.shape[0] - 1, kin.nv))
+    rows, difference = list(Q), pin.difference  # row views, made in one call
     for i in range(Q.shape[0] - 1):
-        out[i] = pin.difference(model, Q[i], Q[i + 1])
+        out[i] = difference(model, rows[i], rows[i + 1])
     return out
 
 

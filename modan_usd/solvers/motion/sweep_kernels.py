@@ -44,16 +44,15 @@ def contact_points(J: np.ndarray, links: np.ndarray, point_link: np.ndarray, poi
             p1 = row[1] * x0 + row[4] * x1 + row[7] * x2 + row[10]
             p2 = row[2] * x0 + row[5] * x1 + row[8] * x2 + row[11]
             p_out[b, k, 0], p_out[b, k, 1], p_out[b, k, 2] = p0, p1, p2
+            # one output row at a time, a select instead of a branch: the loops vectorize (each entry's
+            # arithmetic is the same)
+            Jb, on = J[b], support[k]
             for c in range(nv):
-                if not support[k, c]:
-                    J_out[b, k, 0, c] = 0.0
-                    J_out[b, k, 1, c] = 0.0
-                    J_out[b, k, 2, c] = 0.0
-                    continue
-                w0, w1, w2 = J[b, 3, c], J[b, 4, c], J[b, 5, c]
-                J_out[b, k, 0, c] = J[b, 0, c] - (p1 * w2 - p2 * w1)
-                J_out[b, k, 1, c] = J[b, 1, c] - (p2 * w0 - p0 * w2)
-                J_out[b, k, 2, c] = J[b, 2, c] - (p0 * w1 - p1 * w0)
+                J_out[b, k, 0, c] = Jb[0, c] - (p1 * Jb[5, c] - p2 * Jb[4, c]) if on[c] else 0.0
+            for c in range(nv):
+                J_out[b, k, 1, c] = Jb[1, c] - (p2 * Jb[3, c] - p0 * Jb[5, c]) if on[c] else 0.0
+            for c in range(nv):
+                J_out[b, k, 2, c] = Jb[2, c] - (p0 * Jb[4, c] - p1 * Jb[3, c]) if on[c] else 0.0
 
 
 @njit(cache=True, nogil=True)

@@ -106,6 +106,21 @@ def store_rows(Q: np.ndarray, Q_rad: np.ndarray, fresh: np.ndarray, pulled: np.n
         Q_rad[f] = Q[f]
 
 
+@njit(cache=True, nogil=True)
+def missing_frames(Q: np.ndarray, Q_rad: np.ndarray, done: np.ndarray, todo: np.ndarray) -> int:
+    """The frames not ``done`` into ``todo`` (ascending) and their count; -1 unless ``(Q == Q_rad).all()``."""
+    for f in range(Q.shape[0]):
+        for k in range(Q.shape[1]):
+            if not Q[f, k] == Q_rad[f, k]:
+                return -1
+    n = 0
+    for f in range(done.shape[0]):
+        if not done[f]:
+            todo[n] = f
+            n += 1
+    return n
+
+
 class SlotBuffers:
     """One slot's reused arrays and the configurations (``Q_rad``, NaN = none) they were computed at.
 
@@ -127,7 +142,7 @@ class SlotBuffers:
         self.J_points, self.p_points = np.empty((F, P, 3, nv)), np.empty((F, P, 3))
         self.R_root, self.p_root, self.com = np.empty((F, 3, 3)), np.empty((F, 3)), np.empty((F, 3))
         self.pull_M, self.pull_U, self.pull_Minv = (np.zeros(F, dtype=bool) for _ in range(3))
-        self.fresh, self.pulled = np.empty(F, dtype=np.int64), np.empty(F, dtype=np.int64)
+        self.fresh, self.pulled, self.todo = (np.empty(F, dtype=np.int64) for _ in range(3))  # frame lists
         self.source: SlotBuffers | None = None  # the slot the pending pulls come from (None: nothing pending)
 
     def plan(self, Q: np.ndarray, other: SlotBuffers | None) -> tuple[np.ndarray, np.ndarray]:

@@ -6,7 +6,7 @@ Per frame with an active point (see :mod:`.friction` for the problem):
    ``B_r[i, p E + e] = sum_d J_p[d, r_i] e_pe[d]`` (unweighted, kept for the
    root step), and ``B~ = W B_r``, ``b = W g_r``;
 2. ``min_{c >= 0} ||B~ c - b||^2 + lambda^2 ||c||^2`` by the active-set steps of
-   :mod:`.nnls_kernel` (warm-started from the previous pass's set);
+   :mod:`.nnls_kernel` (:mod:`.active_set`'s interleaved copy; warm-started from the previous pass's set);
 3. the joint torques this leaves, ``tau = g - sum_p J_p^T f_p`` with
    ``f_p = sum_e c_pe e_pe``; for every joint with ``|tau_j| > tau_max_j`` a row
    ``k (J^T e)_j c = k (g_j - s_j tau_max_j)`` (``k`` the limit weight, ``s_j``
@@ -25,13 +25,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from modan_usd.solvers.motion.nnls_kernel import solve_one
+from modan_usd.solvers.motion.active_set import solve_one
 from modan_usd.solvers.motion.small_products import fma
 
 
 @njit(cache=True, nogil=True)
 def _torques(g: np.ndarray, J: np.ndarray, edges: np.ndarray, c: np.ndarray, f: np.ndarray, tau: np.ndarray) -> None:
-    """``f_p = sum_e c_pe e_pe`` (P, 3) and ``tau = g - sum_p J_p^T f_p`` (nv,) of one frame."""
+    """``f_p = sum_e c_pe e_pe`` (P, 3) and ``tau = g - sum_p J_p^T f_p`` (nv,) of one frame.
+
+    Each ``tau_j``'s sum adds its products in the order ``p``, then ``d``; the sums of all ``j`` advance
+    side by side (``tau`` holds them until the subtraction).
+    """
     P, E = edges.shape[0], edges.shape[1]
     nv = g.shape[0]
     for p in range(P):
@@ -41,11 +45,14 @@ def _torques(g: np.ndarray, J: np.ndarray, edges: np.ndarray, c: np.ndarray, f: 
                 s += c[p * E + e] * edges[p, e, d]
             f[p, d] = s
     for j in range(nv):
-        s = 0.0
-        for p in range(P):
-            for d in range(3):
-                s += f[p, d] * J[p, d, j]
-        tau[j] = g[j] - s
+        tau[j] = 0.0
+    for p in range(P):
+        for d in range(3):
+            fpd = f[p, d]
+            for j in range(nv):
+                tau[j] += fpd * J[p, d, j]
+    for j in range(nv):
+        tau[j] = g[j] - tau[j]
 
 
 @njit(cache=True, nogil=True)
@@ -82,6 +89,7 @@ def distribute_frames(g: np.ndarray, J: np.ndarray, active: np.ndarray, edges: n
     A = np.empty((6 + nv, 6 + nv))
     y = np.empty(6 + nv)
     resid = np.empty(6 + nv)
+    mu = np.empty(m)
     f = np.empty((P, 3))
     tau = np.empty(nv)
     for k in range(F):
@@ -105,7 +113,7 @@ def distribute_frames(g: np.ndarray, J: np.ndarray, active: np.ndarray, edges: n
                 B[i, j] = root_columns[k, i, j] * weights[i]
             b[i] = g[k, root_v + i] * weights[i]
         ck = c[k]
-        if not solve_one(B[:6], b[:6], lam2, allowed, free[k], max_steps, ck, A[:6, :6], y[:6], resid[:6]):
+        if not solve_one(B[:6], b[:6], lam2, allowed, free[k], max_steps, ck, A[:6, :6], y[:6], resid[:6], mu):
             unsettled[k] = True
             continue
         for j in range(m):
@@ -125,7 +133,7 @@ def distribute_frames(g: np.ndarray, J: np.ndarray, active: np.ndarray, edges: n
             r += 1
         if r == 6:
             continue
-        if not solve_one(B[:r], b[:r], lam2, allowed, free[k], max_steps, ck, A[:r, :r], y[:r], resid[:r]):
+        if not solve_one(B[:r], b[:r], lam2, allowed, free[k], max_steps, ck, A[:r, :r], y[:r], resid[:r], mu):
             unsettled[k] = True
             continue
         for j in range(m):

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from scipy.spatial.transform import Rotation
 
+from modan_usd.solvers.dense_kernels import cho_solve, cholesky
 from modan_usd.solvers.motion.root_correction import com_shift
 from modan_usd.solvers.motion.root_normal import root_normal
 from modan_usd.solvers.motion.root_step import absorbed_inverse, root_sensitivity, root_step, root_step_normal
@@ -50,3 +52,40 @@ def test_root_normal_blocks_are_those_of_the_rows():
     held[[0, -1]] = True
     np.testing.assert_allclose(root_step_normal(H, g, held, proximity=P), root_step(rows, r, held, h, proximity=N),
                                rtol=1e-8, atol=1e-14)
+
+
+@njit(cache=False)
+def _inner_one_sum_at_a_time(root_columns, free_sets, w, lam2, out):
+    """``(B~ B~^T + lambda^2 I)^-1`` with each entry's sum over the edges taken on its own (the kernel's order)."""
+    F, m = root_columns.shape[0], root_columns.shape[2]
+    Bt, Abs, L, col = np.empty((6, m)), np.empty((6, 6)), np.empty((6, 6)), np.empty(6)
+    for f in range(F):
+        for i in range(6):
+            for e in range(m):
+                Bt[i, e] = w[i] * root_columns[f, i, e] if free_sets[f, e] else 0.0
+        for i in range(6):
+            for j in range(6):
+                s = 0.0
+                for e in range(m):
+                    s += Bt[i, e] * Bt[j, e]
+                Abs[i, j] = s + (lam2 if i == j else 0.0)
+        cholesky(Abs, 6, L)
+        for j in range(6):
+            for i in range(6):
+                col[i] = 1.0 if i == j else 0.0
+            cho_solve(L, 6, col, col)
+            for i in range(6):
+                out[f, i, j] = col[i]
+
+
+def test_root_normal_sums_over_the_edges_in_their_order():
+    rng = np.random.default_rng(12)
+    for F, m in ((30, 40), (5, 13)):
+        columns = rng.normal(size=(F, 6, m)) * 10.0 ** rng.uniform(-2, 2, size=(F, 6, m))
+        free, w = rng.random((F, m)) < 0.5, rng.random(6)
+        blocks = [np.empty((F, 6, 6)), np.empty((F, 6)), np.empty((F, 6, 6)), np.empty((F, 6, 6)), np.empty((F, 6, 6))]
+        root_normal(rng.normal(size=(F, 3, 3)), rng.normal(size=(F, 3)), rng.normal(size=(F, 6, 6)), columns, free, w,
+                    1e-2, rng.normal(size=(F, 6)), rng.random(F), 1e-4, 1 / 30, *blocks)
+        inner = np.empty((F, 6, 6))
+        _inner_one_sum_at_a_time(columns, free, w, 1e-4, inner)
+        assert np.array_equal(blocks[3], inner)

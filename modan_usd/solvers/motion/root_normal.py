@@ -105,12 +105,21 @@ def root_normal(R: np.ndarray, rho: np.ndarray, M_rr: np.ndarray, root_columns: 
         for i in range(6):
             for e in range(m):
                 Bt[i, e] = w[i] * root_columns[f, i, e] if free_sets[f, e] else 0.0
+        # a row's six sums over the edges advance side by side (each in the order of the edges)
+        for i in range(6):
+            s0 = s1 = s2 = s3 = s4 = s5 = 0.0
+            for e in range(m):
+                bi = Bt[i, e]
+                s0 += bi * Bt[0, e]
+                s1 += bi * Bt[1, e]
+                s2 += bi * Bt[2, e]
+                s3 += bi * Bt[3, e]
+                s4 += bi * Bt[4, e]
+                s5 += bi * Bt[5, e]
+            Abs[i, 0], Abs[i, 1], Abs[i, 2], Abs[i, 3], Abs[i, 4], Abs[i, 5] = s0, s1, s2, s3, s4, s5
         for i in range(6):
             for j in range(6):
-                s = 0.0
-                for e in range(m):
-                    s += Bt[i, e] * Bt[j, e]
-                Abs[i, j] = s + (lam2 if i == j else 0.0)
+                Abs[i, j] = Abs[i, j] + (lam2 if i == j else 0.0)
         cholesky(Abs, 6, L)  # SPD: lambda^2 > 0
         for j in range(6):
             for i in range(6):

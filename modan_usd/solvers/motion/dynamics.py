@@ -209,8 +209,12 @@ class DynamicsWorkspace:
         rnea, crba = pin.rnea, pin.crba
         rows_q = list(Q)  # row views, made in one call
         if g_from is None:
-            for i, (q, v, a) in enumerate(zip(rows_q, V, A, strict=True)):
-                g[i] = rnea(model, data, q, v, a)
+            each = [rnea(model, data, q, v, a) for q, v, a in zip(rows_q, list(V), list(A), strict=True)]
+            if F == 1 or (F > 1 and not np.shares_memory(each[0], each[1])):  # fresh arrays, not views of data.tau
+                g = np.array(each)
+            elif F:
+                for i in range(F):
+                    g[i] = rnea(model, data, rows_q[i], V[i], A[i])
         else:
             same = g_from[0]
             g[same] = g_from[1][same]

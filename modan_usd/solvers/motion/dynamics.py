@@ -18,7 +18,9 @@ A frame whose ``q`` equals (bit for bit) the one last swept into the same
 buffer slot, or into the other slot, keeps or copies its configuration-only
 quantities (``M``, ``M^-1``, contact Jacobians and placements) instead of
 recomputing them: held key frames and the segments a line-search try leaves
-unchanged then cost one RNEA each.
+unchanged then cost one RNEA each. A copied frame's ``M``, factors and ``M^-1``
+are copied when the sweep's inertia is first read (:mod:`.sweep_slots`): a
+trial the line search rejects never needs them.
 
 The free root's rows of ``g`` are the wrench at the root joint in the root's
 own frame (force in N, then torque about the root origin in N m);
@@ -55,7 +57,7 @@ class Sweep:
 
     Attributes:
         g: (F, nv) inverse-dynamics generalized forces ``M a + b``.
-        M: (F, nv, nv) joint-space inertia, or None when not asked for.
+        inertia: (F, nv, nv) the slot's array of the joint-space inertia (read :attr:`M`), or None.
         J_points: (F, P, 3, nv) Jacobians of the contact points (world axes).
         p_points: (F, P, 3) world positions of the contact points, m.
         R_root: (F, 3, 3) root rotation in the world.
@@ -79,7 +81,7 @@ class Sweep:
 
     @property
     def M(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
-        """(F, nv, nv) joint-space inertia, or None when not asked for."""
+        """(F, nv, nv) joint-space inertia (its copied frames settled first), or None when not asked for."""
         if self.settle is not None:
             self.settle()
         return self.inertia

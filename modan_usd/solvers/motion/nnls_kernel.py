@@ -10,8 +10,9 @@ repeated until ``S' = S`` or ``max_steps``. In NumPy each step is a dozen
 calls on the whole batch (their fixed cost was most of the distribution's
 time at 30 frames); here it is one call for every problem and step. ``A`` is
 symmetric positive definite (``lambda > 0``), so ``A y = b`` is solved by
-the written-out Cholesky of :mod:`modan_usd.solvers.dense_kernels`. The NumPy steps stay
-as the reference (:func:`.nnls.active_set_reference`); a test compares both.
+the written-out Cholesky of :mod:`modan_usd.solvers.dense_kernels`; one problem's steps are
+:func:`.active_set.solve_one`. The NumPy steps stay as the reference
+(:func:`.nnls.active_set_reference`); a test compares both.
 """
 
 from __future__ import annotations
@@ -19,61 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from modan_usd.solvers.dense_kernels import cho_solve, cholesky
-
-
-@njit(cache=True, nogil=True)
-def _free_solve(B: np.ndarray, b: np.ndarray, free: np.ndarray, lam2: float, A: np.ndarray, y: np.ndarray,
-                c: np.ndarray) -> None:
-    """``c = B_S^T (B_S B_S^T + lambda^2 I)^-1 b`` for one problem, into ``c`` (workspaces ``A``, ``y``)."""
-    r, m = B.shape
-    for p in range(r):
-        for q in range(p + 1):
-            s = 0.0
-            for j in range(m):
-                if free[j]:
-                    s += B[p, j] * B[q, j]
-            A[p, q] = s
-        A[p, p] += lam2
-    # Cholesky A = L L^T in place, then A y = b (NaN where A is not positive definite, as sqrt would give)
-    if not cholesky(A, r, A):
-        c[:] = np.nan
-        return
-    cho_solve(A, r, b, y)
-    for j in range(m):
-        s = 0.0
-        if free[j]:
-            for p in range(r):
-                s += y[p] * B[p, j]
-        c[j] = s
-
-
-@njit(cache=True, nogil=True)
-def solve_one(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndarray, free: np.ndarray, max_steps: int,
-              c: np.ndarray, A: np.ndarray, y: np.ndarray, resid: np.ndarray) -> bool:
-    """The active-set steps of one problem (``B`` r x m): ``c`` and ``free`` updated in place; True once settled.
-
-    ``A`` (r x r), ``y`` and ``resid`` (r,) are workspaces.
-    """
-    r, m = B.shape
-    for _ in range(max_steps):
-        _free_solve(B, b, free, lam2, A, y, c)
-        for p in range(r):
-            s = -b[p]
-            for j in range(m):
-                s += B[p, j] * c[j]
-            resid[p] = s
-        same = True
-        for j in range(m):
-            mu = lam2 * c[j]
-            for p in range(r):
-                mu += resid[p] * B[p, j]
-            new = allowed[j] and c[j] - mu > 0.0
-            same = same and new == free[j]
-            free[j] = new
-        if same:
-            return True
-    return False
+from modan_usd.solvers.motion.active_set import solve_one
 
 
 @njit(cache=True, nogil=True)
@@ -99,11 +46,12 @@ def active_set_steps(B: np.ndarray, b: np.ndarray, lam2: float, allowed: np.ndar
     A = np.empty((r, r))
     y = np.empty(r)
     resid = np.empty(r)
+    mu = np.empty(m)
     for k in range(n):
         any_allowed = False
         for j in range(m):
             any_allowed = any_allowed or allowed[k, j]
         if not any_allowed:
             continue
-        settled[k] = solve_one(B[k], b[k], lam2, allowed[k], free[k], max_steps, c[k], A, y, resid)
+        settled[k] = solve_one(B[k], b[k], lam2, allowed[k], free[k], max_steps, c[k], A, y, resid, mu)
     return c, settled

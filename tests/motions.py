@@ -10,3 +10,12 @@ def random_configurations(kin, n: int):
     import pinocchio as pin
 
     return np.array([pin.randomConfiguration(kin.model, -np.ones(kin.nq), np.ones(kin.nq)) for _ in range(n)])
+
+
+def cut(motion, frames: int):
+    """The first ``frames`` frames of ``motion`` with its last frame made a key (the benchmark's walks)."""
+    from modan_usd.solvers.motion import Motion
+
+    mask = motion.key_mask[:frames].copy()
+    mask[-1] = True
+    return Motion(motion.times_s[:frames], motion.Q[:frames], mask, motion.fps)

@@ -184,10 +184,7 @@ def test_segments_no_step_improves_do_not_hold_the_run_open():
     # on the benchmark's 30-frame walk, k = 0.8 leaves two stance segments whose every step factor raises
     # their window's merit: their correction stayed at 1.7e-6 and the run used all its passes
     kin = motions.humanoid(54)
-    walk = motions.walk(kin, steps=2)
-    mask = walk.key_mask[:30].copy()
-    mask[-1] = True
-    short = Motion(walk.times_s[:30], walk.Q[:30], mask, walk.fps)
+    short = motions.cut(motions.walk(kin, steps=2), 30)
     result = optimize_motion(kin, short, detect_contacts_at_keys(kin, short), OptimizeOptions(relaxation=0.8))
     log = result.iterations
     assert result.status is OptimizeStatus.CONVERGED and len(log) < 30

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from modan_usd.solvers.motion import Motion, OptimizeOptions, OptimizeStatus, detect_contacts_at_keys, optimize_motion
+from modan_usd.solvers.motion import OptimizeOptions, OptimizeStatus, detect_contacts_at_keys, optimize_motion
 from modan_usd.solvers.motion.line_search import Backtracking
 from modan_usd.solvers.motion.tail import BOOST_CAP, TAIL_GATE, tail_boost
 
@@ -68,10 +68,7 @@ def test_a_stretched_candidate_halves_then_the_plain_ones_follow():
 
 def _walk30():
     kin = motions.humanoid(54)
-    walk = motions.walk(kin, steps=2)
-    mask = walk.key_mask[:30].copy()
-    mask[-1] = True
-    short = Motion(walk.times_s[:30], walk.Q[:30], mask, walk.fps)
+    short = motions.cut(motions.walk(kin, steps=2), 30)
     return kin, short, detect_contacts_at_keys(kin, short)
 
 

@@ -51,11 +51,7 @@ from modan_usd.solvers.motion.keyframes import Motion  # noqa: E402
 from modan_usd.solvers.motion.optimize import OptimizeOptions, optimize_motion  # noqa: E402
 from modan_usd.solvers.motion.relaxation import Relaxation  # noqa: E402
 
-
-def _cut(motion: Motion, frames: int) -> Motion:
-    mask = motion.key_mask[:frames].copy()
-    mask[-1] = True
-    return Motion(motion.times_s[:frames], motion.Q[:frames], mask, motion.fps)
+_cut = motions.cut  # the first frames of a motion, its last frame made a key
 
 
 def _row(name: str, samples: list[float], **extra: object) -> dict:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import motions
 import numpy as np
 from hypothesis import given, settings
@@ -82,7 +84,9 @@ def test_the_tail_takes_fewer_passes_and_leaves_the_run_before_it_as_it_was():
     eps = kin.character.environment.epsilon
     before = next(i for i, r in enumerate(plain.iterations) if r.correction_sq < TAIL_GATE * eps)
     assert before >= 3
-    assert tail.iterations[:before + 1] == plain.iterations[:before + 1]
+    assert tail.iterations[:before] == plain.iterations[:before]
+    # the first pass in the tail starts from the same motion; only the step it takes may differ
+    assert replace(tail.iterations[before], step=0.0) == replace(plain.iterations[before], step=0.0)
     k = kin.character.environment.relaxation
     assert max(r.step for r in tail.iterations) > k  # some segment took a stretched step
     rms = [np.sqrt(np.mean(np.sum(r.root_residual[:, :3] ** 2, axis=1))) for r in (plain, tail)]

@@ -256,9 +256,9 @@ class Relaxation:
                 self._last_step = (dx_full, (factors[:, 0] == 1.0) & (factors[:, 1] == 1.0))
                 self.damping = max(1.0, self.damping / DAMPING_DOWN)
                 return PassOutcome(record)
-            previous = search.at.copy()
+            previous = search.factors
             search.update(ok)
-            if (search.at == previous).all():  # nothing moved: the same combination again
+            if (search.factors == previous).all():  # nothing moved: the same combination again
                 break
         # no combination of segment steps lowered the merit: the plain global search (one factor for all)
         alpha = 1.0

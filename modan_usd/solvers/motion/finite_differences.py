@@ -45,8 +45,6 @@ from scipy.spatial.transform import Rotation
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.errors import InputError
-from modan_usd.solvers.motion.config_kernels import joint_groups
-from modan_usd.solvers.motion.difference_kernels import tangent_steps_frames
 from modan_usd.solvers.motion.rotations import cross
 
 
@@ -63,25 +61,10 @@ def tangent_steps(kin: KinematicModel, Q: np.ndarray) -> np.ndarray:
     model = kin.model
     Q = np.asarray(Q, dtype=float)
     out = np.empty((Q.shape[0] - 1, kin.nv))
-    groups = _groups(model)
-    if groups is not None and Q.shape[1] == model.nq:  # one compiled pass, Pinocchio's arithmetic
-        tangent_steps_frames(np.ascontiguousarray(Q), *groups, out)
-        return out
     rows, difference = list(Q), pin.difference  # row views, made in one call
     for i in range(Q.shape[0] - 1):
         out[i] = difference(model, rows[i], rows[i + 1])
     return out
-
-
-_GROUPS: dict[int, tuple[pin.Model, tuple[np.ndarray, np.ndarray, np.ndarray] | None]] = {}
-
-
-def _groups(model: pin.Model) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """:func:`.config_kernels.joint_groups` of a model, computed once per model."""
-    entry = _GROUPS.get(id(model))
-    if entry is None or entry[0] is not model:
-        entry = _GROUPS[id(model)] = (model, joint_groups(model))
-    return entry[1]
 
 
 def velocities_accelerations(kin: KinematicModel, Q: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:

@@ -33,7 +33,6 @@ from scipy.linalg import LinAlgError
 from scipy.linalg.lapack import dpbsv
 
 from modan_usd.errors import InputError
-from modan_usd.solvers.motion.banded_kernel import WIDEST, pbsv_upper
 
 
 def solve_banded_spd(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -53,39 +52,12 @@ def solve_banded_spd(ab: np.ndarray, b: np.ndarray) -> np.ndarray:
         from scipy.linalg import solveh_banded
 
         return solveh_banded(ab, b, check_finite=False)
-    if ab.shape[0] - 1 <= WIDEST and ab.dtype == np.float64 and b.dtype == np.float64 and _kernel_rounds_as_lapack():
-        x = np.empty((b.shape[0], b.size // b.shape[0]))  # the compiled steps of dpbsv (banded_kernel)
-        info = pbsv_upper(np.ascontiguousarray(ab), np.ascontiguousarray(b).reshape(x.shape), x)
-        if info > 0:
-            raise LinAlgError(f"{info}th leading minor not positive definite")
-        return x.reshape(b.shape)
     _, x, info = dpbsv(ab, b, lower=0, overwrite_ab=0, overwrite_b=0)
     if info > 0:
         raise LinAlgError(f"{info}th leading minor not positive definite")
     if info < 0:
         raise ValueError(f"illegal value in {-info}th argument of internal pbsv")
     return x
-
-
-_CHECKED: list[bool] = []
-
-
-def _kernel_rounds_as_lapack() -> bool:
-    """Whether :func:`.banded_kernel.pbsv_upper` gives ``dpbsv``'s bits on this host (checked once, on random bands)."""
-    if not _CHECKED:
-        rng = np.random.default_rng(0)
-        same = True
-        for kd, n, k in ((2, 40, 5), (5, 30, 2), (WIDEST, 70, 3)):
-            G = rng.normal(size=(n, n))
-            A = G @ G.T + n * np.eye(n)
-            ab = np.zeros((kd + 1, n))
-            for o in range(kd + 1):
-                ab[kd - o, o:] = np.diagonal(A, o)
-            b = rng.normal(size=(n, k))
-            x = np.empty((n, k))
-            same &= pbsv_upper(ab, b, x) == 0 and np.array_equal(x, dpbsv(ab, b, lower=0)[1])
-        _CHECKED.append(bool(same))
-    return _CHECKED[0]
 
 
 @njit(cache=True, nogil=True)

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
+from modan_usd.solvers.motion.line_search import Backtracking, frame_merits
 
 
 def _walk(search: Backtracking, segment: int) -> list[tuple[float, float]]:
@@ -30,13 +30,6 @@ def test_a_segment_with_a_minor_joint_part_only_halves():
     search = Backtracking(3, 2, minor=np.array([False, True, False]))
     assert _walk(search, 1) == [(1, 1), (0.5, 0.5), (0.25, 0.25), (0, 0)]
     assert (search.at[[0, 2]] == 0).all()  # the others stay at their full step
-
-
-def test_largest_is_per_segment_over_its_run():
-    free = np.array([False, True, True, False, True, True, True, False])
-    seg = segments(free, np.zeros(free.size, dtype=bool))
-    x = np.array([9.0, 1.0, 3.0, 9.0, 2.0, 5.0, 4.0, 9.0])
-    np.testing.assert_array_equal(seg.largest(x), [3.0, 5.0])
 
 
 @pytest.mark.parametrize("nv", [3, 8, 12, 54, 130])

@@ -87,7 +87,10 @@ def test_step_extents_and_scaled_step_are_the_numpy_expressions(seed):
     step_extents(base, joints, seg.index, seg.count, biggest, largest)
     for j, part in enumerate((~joints, joints)):
         assert biggest[j] == np.abs(base[:, part]).max(initial=0.0)
-        assert np.array_equal(largest[j], seg.largest(np.abs(base[:, part]).max(axis=1, initial=0.0)))
+        per_frame = np.abs(base[:, part]).max(axis=1, initial=0.0)
+        expected = np.zeros(seg.count)  # the largest over each segment's run
+        np.maximum.at(expected, seg.index[seg.index >= 0], per_frame[seg.index >= 0])
+        assert np.array_equal(largest[j], expected)
     factors = rng.choice([0.0, 0.25, 0.5, 1.0], size=(seg.count, 2))
     for caps in ([np.inf, np.inf], [0.3, 0.7]):
         expected = base.copy()

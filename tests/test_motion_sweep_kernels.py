@@ -226,3 +226,16 @@ def test_missing_frames_is_the_row_check_and_flatnonzero():
     other = Q.copy()
     other[4, 1] = np.nan
     assert missing_frames(Q, other, done, todo) == -1
+
+
+def test_pinocchio_rnea_returns_a_new_array_each_call():
+    # the sweep stacks the returned arrays of every frame at once: none may be a view of data.tau
+    import motions
+    import pinocchio as pin
+
+    kin = motions.humanoid(54)
+    data = kin.create_data()
+    q, v = pin.neutral(kin.model), np.zeros(kin.nv)
+    first = pin.rnea(kin.model, data, q, v, v)
+    second = pin.rnea(kin.model, data, q, v + 1.0, v)
+    assert not np.shares_memory(first, second) and not np.array_equal(first, second)

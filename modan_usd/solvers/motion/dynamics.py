@@ -103,9 +103,6 @@ class Sweep:
         return None if self.factorize is None else self.factorize()
 
 
-_SlotBuffers = SlotBuffers  # the name before it moved to :mod:`.sweep_slots`
-
-
 class DynamicsWorkspace:
     """Reusable Pinocchio workspace for sweeps of one model and one set of contact points."""
 
@@ -211,12 +208,8 @@ class DynamicsWorkspace:
         rnea, crba = pin.rnea, pin.crba
         rows_q = list(Q)  # row views, made in one call
         if g_from is None:
-            each = [rnea(model, data, q, v, a) for q, v, a in zip(rows_q, list(V), list(A), strict=True)]
-            if F == 1 or (F > 1 and not np.shares_memory(each[0], each[1])):  # fresh arrays, not views of data.tau
-                g = np.array(each)
-            elif F:
-                for i in range(F):
-                    g[i] = rnea(model, data, rows_q[i], V[i], A[i])
+            if F:  # pin.rnea returns a new array each call: stacked in one go
+                g = np.array([rnea(model, data, q, v, a) for q, v, a in zip(rows_q, list(V), list(A), strict=True)])
         else:
             same = g_from[0]
             g[same] = g_from[1][same]

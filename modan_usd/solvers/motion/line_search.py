@@ -128,13 +128,6 @@ class Segments:
         """(F,) each frame's segment factor (0 on held frames)."""
         return np.where(self.index >= 0, factors[np.maximum(self.index, 0)], 0.0)
 
-    def largest(self, x: np.ndarray) -> np.ndarray:
-        """(S,) the largest of the (F,) values ``x`` over each segment's frames (its run, not its window)."""
-        out = np.zeros(self.count)
-        inside = self.index >= 0
-        np.maximum.at(out, self.index[inside], x[inside])
-        return out
-
 
 def segments(free: np.ndarray, in_contact: np.ndarray) -> Segments:
     """Split the free frames at held frames and where the contact state changes.

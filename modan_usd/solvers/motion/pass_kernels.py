@@ -62,7 +62,7 @@ def numpy_sum(a: np.ndarray, start: int, n: int) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _square_sums(res: np.ndarray, excess: np.ndarray, rows: bool) -> tuple[float, float, float, np.ndarray]:
+def _square_sums(res: np.ndarray, excess: np.ndarray, rows: bool) -> tuple[float, float, float]:
     """The merit's three sums of squares (``rows=False``) or the record's three RMS norms (``rows=True``).
 
     ``rows=False``: ``np.sum(res[:, :3]**2), np.sum(res[:, 3:]**2), np.sum(excess**2)`` (each
@@ -85,7 +85,7 @@ def _square_sums(res: np.ndarray, excess: np.ndarray, rows: bool) -> tuple[float
             out[part] = np.sqrt(numpy_sum(per_row, 0, F) / F)
         else:
             out[part] = numpy_sum(sq, 0, F * width)
-    return out[0], out[1], out[2], sq
+    return out[0], out[1], out[2]
 
 
 def _plain(res: np.ndarray, excess: np.ndarray) -> bool:
@@ -106,8 +106,7 @@ def merit_sums(res: np.ndarray, excess: np.ndarray) -> tuple[float, float, float
     """
     if not _plain(res, excess):
         return float(np.sum(res[:, :3] ** 2)), float(np.sum(res[:, 3:] ** 2)), float(np.sum(excess ** 2))
-    force, torque, over, _ = _square_sums(res, excess, False)
-    return force, torque, over
+    return _square_sums(res, excess, False)
 
 
 def rms_norms(res: np.ndarray, excess: np.ndarray) -> tuple[float, float, float]:
@@ -124,8 +123,7 @@ def rms_norms(res: np.ndarray, excess: np.ndarray) -> tuple[float, float, float]
     """
     if not _plain(res, excess):
         return tuple(float(np.sqrt(np.mean(np.sum(x * x, axis=-1)))) for x in (res[:, :3], res[:, 3:], excess))
-    force, torque, over, _ = _square_sums(res, excess, True)
-    return force, torque, over
+    return _square_sums(res, excess, True)
 
 
 @njit(cache=True, nogil=True)

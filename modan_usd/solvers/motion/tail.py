@@ -25,7 +25,7 @@ trusted only when
 * the two corrections point the same way, ``cos > ALIGNMENT``, and ``0 < rho < 1``.
 
 Measured on the benchmark's 30-frame walk: 29 passes to ``C < 1e-6`` without,
-16 with (docs/motion.md, "Tail extrapolation").
+17 with (docs/motion.md, "Tail extrapolation").
 """
 
 from __future__ import annotations

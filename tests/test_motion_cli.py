@@ -61,6 +61,7 @@ def test_interpolate_optimize_metrics(tmp_path, keyed):
     result = modan("optimize", interp, "--layer", plain, "--plain-relaxation", "--json")
     assert result.returncode in (0, 1), result.stderr
     k = kin.character.environment.relaxation
+    assert max(r["step"] for r in log) > k  # by default the tail stretches some steps
     assert all(0.0 <= r["step"] <= k for r in json.loads(result.stdout)["iteration_log"])
 
 

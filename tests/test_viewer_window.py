@@ -184,7 +184,9 @@ def test_real_x_input_orbits_the_camera(walk, tmp_path):
                                      "--screenshot", str(shot)], env=env, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
             if orbit:
-                win = subprocess.run(["xdotool", "search", "--sync", "--name", "modan view"], env=env,
+                # --onlyvisible: hello_imgui keeps the new window unmapped for its first frames, and input sent
+                # to an unmapped window is lost (a loaded machine is slow to get there)
+                win = subprocess.run(["xdotool", "search", "--sync", "--onlyvisible", "--name", "modan view"], env=env,
                                      capture_output=True, text=True, timeout=60).stdout.split()[0]
                 xdo = ["xdotool", "mousemove", "--window", win, "60", "60", "sleep", "0.3", "mousedown", "1"]
                 for k in range(1, 13):

@@ -192,6 +192,17 @@ def test_segments_no_step_improves_do_not_hold_the_run_open():
     assert all(r.stuck_correction_sq == 0.0 for r in log[:3])
 
 
+def test_segments_barely_moved_do_not_hold_the_run_open():
+    # the stand-up with kept keys: from pass 14 its seated segments take at most 1/16 of their relaxed step
+    # (what they ask for cannot be taken with the keys held); without the rule the run crawled on to the
+    # 100-pass limit (2.7 s) for 1.6 more points of residual reduction
+    _, _, _, before, result, after = case("stand_up", "keep")
+    log = result.iterations
+    assert result.status is OptimizeStatus.INFEASIBLE and len(log) < 30
+    assert log[-1].correction_sq < 1e-6 < log[-1].correction_sq + log[-1].stuck_correction_sq
+    assert after.root_force_rms_N <= 0.1 * before.root_force_rms_N
+
+
 def test_iteration_log_and_progress():
     kin = motions.humanoid()
     motion = motions.walk(kin)

@@ -28,6 +28,7 @@ again with the row's aim moved inward until no joint is over (see
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -57,6 +58,12 @@ def friction_pyramid(mu: float, up: np.ndarray, edges: int = 4) -> np.ndarray:
         raise InputError(f"friction coefficient {mu} must be a non-negative number")
     if edges < 3:
         raise InputError(f"a friction pyramid needs at least 3 edges; got {edges}")
+    return _pyramid(float(mu), tuple(float(x) for x in np.asarray(up, dtype=float)), int(edges)).copy()
+
+
+@cache
+def _pyramid(mu: float, up: tuple[float, float, float], edges: int) -> np.ndarray:
+    """:func:`friction_pyramid` of checked arguments (each optimization's evaluators ask for the same two)."""
     up = np.asarray(up, dtype=float) / np.linalg.norm(up)
     helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
     t1 = np.cross(up, helper)

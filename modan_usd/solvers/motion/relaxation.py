@@ -44,6 +44,9 @@ MINOR_JOINT_SHARE = 0.01  # largest joint change over largest root change below 
 # step's proximity weight by DAMPING_UP (up to DAMPING_CAP, then the run ends); an accepted pass divides it by
 # DAMPING_DOWN (a slow release: a run that just needed the damping soon needs it again)
 DAMPING_UP, DAMPING_DOWN, DAMPING_CAP = 100.0, 2.0, 1e6
+# a segment whose accepted factor is at most this (at most 1/32 of its correction taken with k = 1/2) is stuck
+# like a dropped one: what its correction asks for cannot be taken, so it does not hold the run open
+STUCK_FACTOR = 1.0 / 16.0
 
 
 def merit(ev: Evaluation, length_scale_m: float, excess_weight: float = 1.0) -> float:
@@ -129,7 +132,7 @@ class Relaxation:
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
         self.phi = merit(self.ev, self.ell, options.excess_weight)
         self.damping = 1.0  # multiplies the root step's proximity: Levenberg-Marquardt on passes that fail
-        self.stuck = np.zeros(F, dtype=bool)  # frames of the segments the last pass dropped (no factor helped)
+        self.stuck = np.zeros(F, dtype=bool)  # frames of the segments the last pass dropped or barely moved
         self._last_step = None  # (unrelaxed correction, (S,) plain whole step taken) of the last accepted pass
         self.repairs = ()  # the torque-limit repair's rounds (see :mod:`.limit_repair`), filled by finish
         self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial
@@ -201,8 +204,9 @@ class Relaxation:
         total = square_sum(dx_full)
         if not np.isfinite(total):
             return PassOutcome(None, diverged=True)
-        # a segment the last pass dropped is at a minimum of its window's merit along its correction:
-        # what it still asks for cannot be taken, so it does not hold the run open (it is still recorded)
+        # a segment the last pass dropped is at a minimum of its window's merit along its correction, one it
+        # moved by at most STUCK_FACTOR nearly so: what it still asks for cannot be taken, so it does not hold
+        # the run open (it is still recorded)
         corr = float(np.sum(dx_full[~self.stuck] ** 2)) if self.stuck.any() else total
         self._stuck_sq = total - corr
         if corr < eps and self.damping == 1.0:  # a damped correction is small because it is damped
@@ -252,7 +256,8 @@ class Relaxation:
             if phi_try < self.phi and (ok | search.dropped).all() and factors.any():
                 record = self._record(it, corr, float(factors[:, 0].max()) * self.k, projector.rows.worst_m)
                 self.Q, self.ev, self.phi, self.slot = Q_try, ev_try, phi_try, 1 - self.slot
-                self.locked, self.stuck = clamped, still
+                self.locked = clamped
+                self.stuck = still | (seg.index >= 0) & (seg.per_frame(factors.max(axis=1)) <= STUCK_FACTOR)
                 self._last_step = (dx_full, (factors[:, 0] == 1.0) & (factors[:, 1] == 1.0))
                 self.damping = max(1.0, self.damping / DAMPING_DOWN)
                 return PassOutcome(record)

@@ -32,7 +32,8 @@ class IterationRecord:
     Attributes:
         iteration: 1-based pass number.
         correction_sq: Sum of squares of the unrelaxed position correction (m^2 and rad^2) over the frames the
-            pass may move: without the segments the previous pass dropped (``stuck_correction_sq``).
+            pass may move: without the segments the previous pass dropped or moved by at most 1/16 of their
+            relaxed step (``stuck_correction_sq``).
         step: Fraction of the unrelaxed correction applied (``k`` times the largest line-search factor, which the
             tail extrapolation of :mod:`.tail` can make above 1; 0: rejected).
         merit: Merit before the pass (see :func:`modan_usd.solvers.motion.optimize.merit`), N^2.
@@ -40,8 +41,8 @@ class IterationRecord:
         residual_rms_torque_Nm: RMS over frames of the root residual torque norm (about the CoM), N m.
         torque_excess_rms_Nm: RMS over frames of the norm of the torque above the limits, N m.
         contact_error_m: Largest planted-contact or ground error before the pass's projection, m.
-        stuck_correction_sq: The same sum over the segments the previous pass dropped (no factor of their
-            step lowered their window's merit), which does not count towards epsilon.
+        stuck_correction_sq: The same sum over those segments (no factor of their step lowered their
+            window's merit, or only a factor of at most 1/16), which does not count towards epsilon.
     """
 
     iteration: int

@@ -30,8 +30,7 @@ centre of mass.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -47,60 +46,11 @@ from modan_usd.solvers.motion.sweep_kernels import (
     root_wrench,
     rotated_quaternion_matrices,
 )
+from modan_usd.solvers.motion.sweep_result import Sweep
 from modan_usd.solvers.motion.sweep_slots import SlotBuffers, missing_frames, pull_points, store_rows
 from modan_usd.solvers.se3_table import frame_table, homogeneous, joint_table
 
-
-@dataclass(frozen=True, eq=False)
-class Sweep:
-    """Per-frame dynamics quantities, stacked over frames.
-
-    Attributes:
-        g: (F, nv) inverse-dynamics generalized forces ``M a + b``.
-        inertia: (F, nv, nv) the slot's array of the joint-space inertia (read :attr:`M`), or None.
-        J_points: (F, P, 3, nv) Jacobians of the contact points (world axes).
-        p_points: (F, P, 3) world positions of the contact points, m.
-        R_root: (F, 3, 3) root rotation in the world.
-        p_root: (F, 3) root position, m.
-        com: (F, 3) centre of mass, m.
-        inverse: Computes ``M^-1`` on first use (see :attr:`Minv`), or None without inertia.
-        factorize: Computes the factors of ``M`` on first use (see :attr:`factor`), or None without inertia.
-        settle: Completes ``M`` (the frames still to copy from the other slot) before it is read, or None.
-    """
-
-    g: np.ndarray
-    inertia: np.ndarray | None
-    J_points: np.ndarray
-    p_points: np.ndarray
-    R_root: np.ndarray
-    p_root: np.ndarray
-    com: np.ndarray
-    inverse: Callable[[], np.ndarray] | None = field(default=None, repr=False)
-    factorize: Callable[[], InertiaFactor] | None = field(default=None, repr=False)
-    settle: Callable[[], None] | None = field(default=None, repr=False)
-
-    @property
-    def M(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
-        """(F, nv, nv) joint-space inertia (its copied frames settled first), or None when not asked for."""
-        if self.settle is not None:
-            self.settle()
-        return self.inertia
-
-    @property
-    def Minv(self) -> np.ndarray | None:  # noqa: N802 (the maths' name)
-        """(F, nv, nv) ``M^-1`` (``computeMinverse``), computed when first asked for (None without inertia).
-
-        Trial motions of the line search that are not accepted never need it.
-        """
-        return None if self.inverse is None else self.inverse()
-
-    @property
-    def factor(self) -> InertiaFactor | None:
-        """``M = U D U^T`` of every frame (:mod:`.inertia_factor`), computed when first asked for (None without M).
-
-        What the passes solve with instead of :attr:`Minv`; trial motions that are not accepted never need it.
-        """
-        return None if self.factorize is None else self.factorize()
+__all__ = ["DynamicsWorkspace", "Sweep", "root_wrench_world"]
 
 
 class DynamicsWorkspace:

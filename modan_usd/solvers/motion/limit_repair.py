@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -42,66 +42,14 @@ import scipy.linalg
 
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
+from modan_usd.solvers.motion.options import RepairSettings
 from modan_usd.solvers.motion.projection import contact_rows
+from modan_usd.solvers.motion.report import RepairRecord
 
 if TYPE_CHECKING:
     from modan_usd.solvers.motion.relaxation import Relaxation
 
-
-@dataclass(frozen=True)
-class RepairSettings:
-    """Settings of :func:`repair_torque_limits`.
-
-    Attributes:
-        enabled: Run the repair when a joint no contact acts on ends over its limit.
-        window: Free frames on each side of a violating frame that may move.
-        max_span: Most frames one round evaluates (the worst violations first).
-        excess_weight: ``w``: one N m over a bound counts as ``w`` N of root residual (the passes use 3).
-        margin: The rows aim at ``(1 - margin)`` of the limit.
-        max_rounds: Most rounds.
-        patience: Rounds without fewer violations after which the repair stops.
-        attempts: Most tenfold increases of ``mu`` in one round.
-        fd_step: Finite-difference step, m or rad.
-        guard: Largest relative growth of the final root residual's sum of squares a kept step may cause.
-        clamp_sweeps: Most re-solves with the coordinates the range clamp stopped fixed.
-    """
-
-    enabled: bool = True
-    window: int = 3
-    max_span: int = 48
-    excess_weight: float = 30.0
-    margin: float = 3e-3
-    max_rounds: int = 40
-    patience: int = 6
-    attempts: int = 6
-    fd_step: float = 1e-6
-    guard: float = 0.05
-    clamp_sweeps: int = 4
-
-
-@dataclass(frozen=True)
-class RepairRecord:
-    """One round of the repair (measured on the motion the round started from).
-
-    Attributes:
-        round: 1-based round number.
-        violations: (frame, joint) pairs over their limit on joints no contact acts on.
-        excess_max_Nm: Largest torque above a limit among them, N m.
-        frames: Free frames the round may move.
-        merit: The repair's merit before the round, N^2.
-        damping: ``mu`` of the kept step (0: no step kept, the repair ended).
-        residual_rms_force_N: RMS over frames of the final distribution's root residual force, N.
-        residual_rms_torque_Nm: The same for its torque about the CoM, N m.
-    """
-
-    round: int
-    violations: int
-    excess_max_Nm: float
-    frames: int
-    merit: float
-    damping: float
-    residual_rms_force_N: float
-    residual_rms_torque_Nm: float
+__all__ = ["RepairRecord", "RepairSettings", "free_joint_excess", "repair_torque_limits"]
 
 
 def free_joint_excess(run: Relaxation, ev: Evaluation) -> np.ndarray:

@@ -11,9 +11,39 @@ from modan_usd.errors import InputError
 from modan_usd.solvers.motion.correction import DYNAMICS_MODES
 from modan_usd.solvers.motion.friction import DistributionSettings
 from modan_usd.solvers.motion.keyframes import Motion
-from modan_usd.solvers.motion.limit_repair import RepairSettings
 
 KEY_MODES: tuple[str, ...] = ("keep", "replace")
+
+
+@dataclass(frozen=True)
+class RepairSettings:
+    """Settings of :func:`.limit_repair.repair_torque_limits`.
+
+    Attributes:
+        enabled: Run the repair when a joint no contact acts on ends over its limit.
+        window: Free frames on each side of a violating frame that may move.
+        max_span: Most frames one round evaluates (the worst violations first).
+        excess_weight: ``w``: one N m over a bound counts as ``w`` N of root residual (the passes use 3).
+        margin: The rows aim at ``(1 - margin)`` of the limit.
+        max_rounds: Most rounds.
+        patience: Rounds without fewer violations after which the repair stops.
+        attempts: Most tenfold increases of ``mu`` in one round.
+        fd_step: Finite-difference step, m or rad.
+        guard: Largest relative growth of the final root residual's sum of squares a kept step may cause.
+        clamp_sweeps: Most re-solves with the coordinates the range clamp stopped fixed.
+    """
+
+    enabled: bool = True
+    window: int = 3
+    max_span: int = 48
+    excess_weight: float = 30.0
+    margin: float = 3e-3
+    max_rounds: int = 40
+    patience: int = 6
+    attempts: int = 6
+    fd_step: float = 1e-6
+    guard: float = 0.05
+    clamp_sweeps: int = 4
 
 
 @dataclass(frozen=True)

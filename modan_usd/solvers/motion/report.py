@@ -9,7 +9,6 @@ import numpy as np
 
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.keyframes import Motion
-from modan_usd.solvers.motion.limit_repair import RepairRecord
 
 
 class OptimizeStatus(Enum):
@@ -23,6 +22,31 @@ class OptimizeStatus(Enum):
     """The correction grew without bound or stopped being finite; the best iterate is returned."""
     INFEASIBLE = "infeasible"
     """The correction settled but some frames still need a root residual wrench above the tolerance."""
+
+
+@dataclass(frozen=True)
+class RepairRecord:
+    """One round of the torque-limit repair (:mod:`.limit_repair`) (measured on the motion the round started from).
+
+    Attributes:
+        round: 1-based round number.
+        violations: (frame, joint) pairs over their limit on joints no contact acts on.
+        excess_max_Nm: Largest torque above a limit among them, N m.
+        frames: Free frames the round may move.
+        merit: The repair's merit before the round, N^2.
+        damping: ``mu`` of the kept step (0: no step kept, the repair ended).
+        residual_rms_force_N: RMS over frames of the final distribution's root residual force, N.
+        residual_rms_torque_Nm: The same for its torque about the CoM, N m.
+    """
+
+    round: int
+    violations: int
+    excess_max_Nm: float
+    frames: int
+    merit: float
+    damping: float
+    residual_rms_force_N: float
+    residual_rms_torque_Nm: float
 
 
 @dataclass(frozen=True)

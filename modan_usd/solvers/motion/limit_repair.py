@@ -43,6 +43,7 @@ import scipy.linalg
 from modan_usd.solvers.motion.contacts import ContactSchedule
 from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
 from modan_usd.solvers.motion.options import RepairSettings
+from modan_usd.solvers.motion.polish import polish
 from modan_usd.solvers.motion.projection import contact_rows
 from modan_usd.solvers.motion.report import RepairRecord
 
@@ -258,7 +259,7 @@ def repair_torque_limits(run: Relaxation, Q: np.ndarray, settings: RepairSetting
                 x = _step(H, Atb, np.vstack([C, E]), np.concatenate([d, np.zeros(E.shape[0])]))
             dx = np.zeros((F, nv))
             dx[frames] = x.reshape(frames.size, nv)
-            trial = run.polish(run._integrate(Q, dx)[0], lock=True)
+            trial = polish(run, run._integrate(Q, dx)[0], lock=True)
             if np.all(np.isfinite(trial)):
                 phi = repair_merit(run, run.evaluator.evaluate(trial, run.fps, inertia=False), settings)
                 if phi < merit:

@@ -48,9 +48,11 @@ import numpy as np
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.solvers.motion.blas import single_blas_thread
 from modan_usd.solvers.motion.contacts import ContactSchedule
+from modan_usd.solvers.motion.evaluation import Evaluation
 from modan_usd.solvers.motion.keyframes import Motion
-from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_excess
+from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_excess, repair_torque_limits
 from modan_usd.solvers.motion.options import KEY_MODES, OptimizeOptions, check_options
+from modan_usd.solvers.motion.polish import polish
 from modan_usd.solvers.motion.relaxation import Relaxation, merit
 from modan_usd.solvers.motion.report import IterationRecord, OptimizeResult, OptimizeStatus
 
@@ -101,7 +103,7 @@ def _optimize(kin: KinematicModel, motion: Motion, contacts: ContactSchedule | N
         if outcome.settled:
             settled = True
             break
-    ev = run.finish(progress)
+    ev = finish(run, progress)
     res = ev.root_residual
     bad = (np.linalg.norm(res[:, :3], axis=1) > run.tol_f) | (np.linalg.norm(res[:, 3:], axis=1) > run.tol_t)
     infeasible = tuple(int(i) for i in np.flatnonzero(bad))
@@ -115,6 +117,22 @@ def _optimize(kin: KinematicModel, motion: Motion, contacts: ContactSchedule | N
                     f"in {len(run.repairs)} rounds" + ("" if last.damping > 0.0 or left == 0 else ", then stuck"))
     return OptimizeResult(motion.with_Q(run.Q), status, message, tuple(log), run.schedule, ev.tau,
                           ev.distribution.forces_N, res, infeasible, run.repairs)
+
+
+def finish(run: Relaxation, progress: Callable[[RepairRecord], None] | None = None) -> Evaluation:
+    """Polish the current motion, repair the torque limits no contact can relieve, and evaluate it.
+
+    Args:
+        run: The optimization after its passes (its motion, evaluation and repair rounds are set).
+        progress: Called with every round record of the repair as it is made.
+    """
+    run.Q = polish(run, run.Q, lock=True)
+    run.final_evaluator._free = run.evaluator._free
+    run.ev = run.final_evaluator.evaluate(run.Q, run.fps)
+    if run.options.limit_repair.enabled and free_joint_excess(run, run.ev).any():
+        run.Q, run.repairs = repair_torque_limits(run, run.Q, run.options.limit_repair, progress)
+        run.ev = run.final_evaluator.evaluate(run.Q, run.fps)
+    return run.ev
 
 
 def frame_ranges(frames: tuple[int, ...] | list[int]) -> str:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -23,7 +22,6 @@ from modan_usd.solvers.motion.evaluation import Evaluation, Evaluator
 from modan_usd.solvers.motion.integration import HeldIntegrator
 from modan_usd.solvers.motion.keyframes import Motion, validate_configurations
 from modan_usd.solvers.motion.layout import joint_layout
-from modan_usd.solvers.motion.limit_repair import RepairRecord, free_joint_excess, repair_torque_limits
 from modan_usd.solvers.motion.line_search import Backtracking, frame_merits, segments
 from modan_usd.solvers.motion.options import OptimizeOptions
 from modan_usd.solvers.motion.pass_kernels import (
@@ -34,6 +32,7 @@ from modan_usd.solvers.motion.pass_kernels import (
     square_sum,
     step_extents,
 )
+from modan_usd.solvers.motion.polish import polish
 from modan_usd.solvers.motion.projection import Projector, contact_rows, planted_targets
 from modan_usd.solvers.motion.report import IterationRecord
 from modan_usd.solvers.motion.root_correction import root_correction
@@ -127,7 +126,7 @@ class Relaxation:
         self.joints = np.ones(kin.nv, dtype=bool)
         self.joints[self.root] = False
         self.joint_v = np.flatnonzero(self.joints)
-        self.Q = self.polish(Q)
+        self.Q = polish(self, Q)
         self.slot = 0
         self.ev = self.evaluator.evaluate(self.Q, self.fps, slot=self.slot)
         self.phi = merit(self.ev, self.ell, options.excess_weight)
@@ -292,53 +291,3 @@ class Relaxation:
     def _record(self, it: int, corr: float, step: float, contact_error: float) -> IterationRecord:
         force, torque, over = rms_norms(self.ev.root_residual, self.ev.torque_excess)
         return IterationRecord(it, corr, step, self.phi, force, torque, over, contact_error, self._stuck_sq)
-
-    # ----------------------------------------------------------------- contacts and the end
-
-    def polish(self, Q: np.ndarray, *, lock: bool = False) -> np.ndarray:
-        """Repeat the contact projection and the range clamp until the contacts hold.
-
-        Args:
-            Q: (F, nq) configurations.
-            lock: Lock the joints the clamp stopped at a range limit out of the next projections (the
-                final polish: a foot whose ankle is at its limit is then put flat by the knee and hip).
-                Such a repair can be near-singular, so each frame's step is then scaled to at most
-                ``max_step`` per coordinate. Without it every projection may use every joint.
-
-        Returns:
-            The configurations with the smallest contact error seen.
-        """
-        zeros = np.zeros((Q.shape[0], self.kin.nv))
-        locked = np.zeros_like(zeros, dtype=bool)
-        best = (np.inf, Q)
-        for step in range(self.options.polish_steps + 1):
-            sw = self.evaluator.workspace.sweep(Q, zeros, zeros)
-            projector = self._projector(sw, locked)
-            worst = projector.rows.worst_m
-            if worst < best[0]:
-                best = (worst, Q)
-            if worst <= self.options.contact_tolerance_m or step == self.options.polish_steps:
-                break
-            dx = projector.apply(zeros.copy())
-            if lock:
-                biggest = np.abs(dx).max(axis=1, initial=0.0)
-                dx *= np.minimum(1.0, self.options.max_step / np.maximum(biggest, 1e-300))[:, None]
-            Q, clamped = self._integrate(Q, dx)
-            if lock:
-                locked |= clamped
-        self.locked = np.zeros_like(locked)
-        return best[1]
-
-    def finish(self, progress: Callable[[RepairRecord], None] | None = None) -> Evaluation:
-        """Polish the current motion, repair the torque limits no contact can relieve, and evaluate it.
-
-        Args:
-            progress: Called with every round record of the repair as it is made.
-        """
-        self.Q = self.polish(self.Q, lock=True)
-        self.final_evaluator._free = self.evaluator._free
-        self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
-        if self.options.limit_repair.enabled and free_joint_excess(self, self.ev).any():
-            self.Q, self.repairs = repair_torque_limits(self, self.Q, self.options.limit_repair, progress)
-            self.ev = self.final_evaluator.evaluate(self.Q, self.fps)
-        return self.ev

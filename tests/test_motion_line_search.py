@@ -45,3 +45,33 @@ def test_frame_merits_are_the_numpy_row_sums_bit_for_bit(nv):
         expected = (np.sum(res[:, :3] ** 2, axis=1) + np.sum(res[:, 3:] ** 2, axis=1) / ell**2
                     + np.sum(ev.torque_excess**2, axis=1) * (w / ell) ** 2)
         assert np.array_equal(frame_merits(ev, ell, w), expected)
+
+
+def test_a_segments_window_holds_every_frame_merit_its_frames_change():
+    """The real evaluation as the judge: move one free frame, see which frames' merits change.
+
+    On the benchmark's 30-frame walk with kept keys the last two frames are held and the last segment ends
+    at frame 27: the end frame's acceleration is its neighbour's (a_29 = a_28), so m_29 depends on q_27 too.
+    """
+    import motions
+
+    from modan_usd.solvers.motion import OptimizeOptions, detect_contacts_at_keys
+    from modan_usd.solvers.motion.relaxation import Relaxation
+
+    kin = motions.humanoid(54)
+    short = motions.cut(motions.walk(kin, steps=2), 30)
+    run = Relaxation(kin, short, detect_contacts_at_keys(kin, short), OptimizeOptions(), 0.5)
+    seg, F = run.segments, short.n_frames
+    base = frame_merits(run.evaluator.evaluate(run.Q, run.fps, slot=1), run.ell, 3.0)
+    base = frame_merits(run.evaluator.evaluate(run.Q, run.fps, slot=1), run.ell, 3.0)  # same warm start as below
+    free = np.flatnonzero(seg.index >= 0)
+    assert F - 3 in free and F - 2 not in free  # the case the windows once missed
+    for j in sorted({free[0], free[1], free[-2], free[-1], F // 2} & set(free)):
+        Q = run.Q.copy()
+        Q[j, :3] += 1e-4  # the root, m
+        Q[j, 7:10] += 1e-3  # a few joint coordinates, rad
+        m = frame_merits(run.evaluator.evaluate(Q, run.fps, slot=1), run.ell, 3.0)
+        changed = np.flatnonzero(np.abs(m - base) > 1e-9 * (1.0 + base))
+        s = seg.index[j]
+        assert changed.size and changed.min() >= seg.low[s] and changed.max() < seg.high[s], (j, changed, s)
+        base = frame_merits(run.evaluator.evaluate(run.Q, run.fps, slot=1), run.ell, 3.0)

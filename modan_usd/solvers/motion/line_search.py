@@ -6,12 +6,14 @@ The merit of a motion is a sum over frames,
 
 and ``m_i`` depends only on frames ``i - 1, i, i + 1`` (the central finite
 differences; the contact distribution, the projection and the range clamp
-are per frame). A step's frames therefore split into *segments* that are
+are per frame), the end frames' on one more (``a_0 = a_1`` reads frame 2,
+``a_{F-1} = a_{F-2}`` frame ``F - 3``). A step's frames therefore split into *segments* that are
 nearly independent: the runs of free frames between held frames (kept keys)
 and between changes of contact state (stance and flight). A step that is
 good for a flight and bad for a landing should not be halved everywhere: each
 segment backtracks on its own window ``m_{a-1} + ... + m_b`` (its frames ``a..b-1``
-and one frame on each side) through its candidate factors (:class:`Backtracking`)
+and one frame on each side, and the end frame of the motion when the run comes
+within two frames of it) through its candidate factors (:class:`Backtracking`)
 until its window's merit decreases, or drops its step after the last. The
 pass accepts the combination once every segment is decided and the total
 merit decreases.
@@ -137,7 +139,8 @@ def segments(free: np.ndarray, in_contact: np.ndarray) -> Segments:
         in_contact: (F,) frames with an active contact.
 
     Returns:
-        The segments; each window reaches one frame beyond its run on each side.
+        The segments; each window reaches one frame beyond its run on each side, and the end frame when
+        the run comes within two frames of it.
     """
     free = np.asarray(free, dtype=bool)
     F = free.size
@@ -146,7 +149,10 @@ def segments(free: np.ndarray, in_contact: np.ndarray) -> Segments:
     ends = free & ~np.concatenate([joined, [False]])
     index = np.where(free, np.cumsum(starts) - 1, -1)
     first, last = np.flatnonzero(starts), np.flatnonzero(ends)
-    return Segments(index, np.maximum(first - 1, 0), np.minimum(last + 2, F))
+    # m_i depends on frames i - 1 .. i + 1, and the end frames' on one more (a_0 = a_1, a_{F-1} = a_{F-2})
+    low = np.where(first <= 2, 0, first - 1)
+    high = np.where(last >= F - 3, F, last + 2)
+    return Segments(index, low, high)
 
 
 @cache

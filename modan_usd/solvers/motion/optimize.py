@@ -20,14 +20,16 @@ none with ``keys="replace"``). One pass, relaxation ``k`` (0 < k < 1):
    accelerations become the unrelaxed position correction ``dx*`` (root rows
    in world axes), zero on held frames. ``C = sum_i ||dx*_i||^2`` (m^2 +
    rad^2) is "the sum of squares of the corrections before relaxation"
-   (without the segments the previous pass's line search dropped: no step
-   lowers their merit, so what they ask for cannot be taken).
+   (without the segments the previous pass's line search dropped or moved by
+   at most 1/16 of their step: what they ask for cannot be taken).
 4. **Relaxation and constraints**: ``dx = k dx*`` (at most ``max_step`` per
    coordinate), plus the inertia-weighted projection that keeps planted
    points on their targets and ground points above the ground
    (:mod:`.projection`); ``q_i <- integrate(q_i, dx_i)``, then the joint-range
-   clamp. A line search halves the step until the merit (squared root
-   residual plus squared torque excess over all frames) decreases.
+   clamp. Each segment of free frames (:mod:`.line_search`) halves its step
+   until the merit (squared root residual plus squared torque excess) of its
+   window of frames decreases; near convergence its first try is stretched
+   to where its shrinking corrections head (:mod:`.tail`).
 
 Velocities and accelerations are the finite differences of the positions, so
 relaxing the positions relaxes them too. Stop when ``C < epsilon``
@@ -36,7 +38,9 @@ tolerance: the report names the frames and the worst force), when no step
 lowers the merit (the same two outcomes), after ``max_iter`` passes
 (*iteration_limit*) or when ``C`` stops being finite (*diverged*, the last
 good motion returned). A final polish repeats projection and clamp until the
-contacts hold to ``contact_tolerance_m``.
+contacts hold to ``contact_tolerance_m`` (:mod:`.polish`), and the torque-limit
+repair (:mod:`.limit_repair`) runs when a joint no contact acts on is still
+over its limit (:func:`finish`).
 """
 
 from __future__ import annotations

@@ -132,6 +132,7 @@ class Relaxation:
         self.phi = merit(self.ev, self.ell, options.excess_weight)
         self.damping = 1.0  # multiplies the root step's proximity: Levenberg-Marquardt on passes that fail
         self.stuck = np.zeros(F, dtype=bool)  # frames of the segments the last pass dropped or barely moved
+        self._stuck_sq = 0.0  # this pass's correction over those frames (for the record)
         self._last_step = None  # (unrelaxed correction, (S,) plain whole step taken) of the last accepted pass
         self.repairs = ()  # the torque-limit repair's rounds (see :mod:`.limit_repair`), filled by finish
         self._merits = (self.ev, frame_merits(self.ev, self.ell, options.excess_weight))  # of the last trial

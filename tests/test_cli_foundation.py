@@ -67,3 +67,37 @@ def test_new_refuses_to_overwrite_its_input_like_every_o(tmp_path):
 
     with pytest.raises(InputError, match="is the input"):
         refuse_input_overwrite(out, out)
+
+
+SYNTAX_ERROR_USDA = '#usda 1.0\ndef Xform "A" {\n  float x = \n}\n'
+
+
+@pytest.mark.parametrize(("name", "text", "reason"), [
+    ("syntax.usda", SYNTAX_ERROR_USDA, "syntax.usda:3:3: Expected }"),  # USD's parser: file, line, column
+    ("words.usda", "this is not usd\n", "is not a valid usda layer"),
+    ("short.usdc", "\x00\x01", "File too small to contain bootstrap structure"),
+])
+def test_an_unreadable_stage_says_why_in_usds_words(tmp_path, name, text, reason):
+    bad = tmp_path / name
+    bad.write_text(text)
+    before = digest(bad)
+    result = modan("info", bad)
+    assert_one_line_error(result, "not a readable USD file", reason)
+    assert not any(noise in result.stderr for noise in ("Error in", ".cpp", "Failed to open layer"))
+    assert digest(bad) == before
+
+
+@pytest.mark.parametrize("command", [
+    ["pose", "{stage}", "--drag", "LeftHand=0.5,1.2,0.1", "--layer", "{layer}"],
+    ["preset", "apply", "{preset}", "{stage}", "--layer", "{layer}"],
+])
+def test_a_damaged_existing_layer_is_one_line_and_left_as_it_is(tmp_path, command):
+    stage, preset, layer = tmp_path / "c.usda", tmp_path / "p.usda", tmp_path / "edits.usda"
+    assert modan("new", "--dof", "40", "-o", stage).returncode == 0
+    assert modan("preset", "export", stage, "-o", preset).returncode == 0
+    layer.write_text(SYNTAX_ERROR_USDA)
+    before = {p.name: digest(p) for p in tmp_path.iterdir() if p.is_file()}
+    fill = {"{stage}": str(stage), "{preset}": str(preset), "{layer}": str(layer)}
+    result = modan(*[fill.get(a, a) for a in command])
+    assert_one_line_error(result, "--layer", "not a readable USD layer", "edits.usda:3:3: Expected }")
+    assert {p.name: digest(p) for p in tmp_path.iterdir() if p.is_file()} == before

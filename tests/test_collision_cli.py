@@ -167,6 +167,7 @@ def _empty_and_sliver(stage):
     (None, ["--threshold", "nan"], ["--threshold", "finite"]),
     (None, ["--frames", "9"], ["--frames '9' must be A:B"]),
     (None, ["--frames", "9:3"], ["A <= B"]),
+    (None, ["--frames", "0:1e9"], ["--frames '0:1e9' is outside the stage's time codes"]),  # was 1e9 frames
     (None, ["--ignore", "Tail:Hips"], ["link 'Tail' does not exist"]),
 ])
 def test_bad_input_is_one_line_exit_2_and_changes_nothing(tmp_path, capsys, edit, args, fragments):

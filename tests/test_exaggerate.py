@@ -96,5 +96,7 @@ def test_bad_styles_roles_and_amounts():
         exaggerate(kin, Q, FPS, style="custom", amount=1.0)
     with pytest.raises(InputError, match="must be a number >= 0"):
         exaggerate(kin, Q, FPS, style="proud", amount=-1.0)
+    with pytest.raises(InputError, match="--amount 1e\\+09 is out of range; valid: 0 to 10"):
+        exaggerate(kin, Q, FPS, style="proud", amount=1e9)
     with pytest.raises(InputError, match="style 'happy' does not exist"):
         exaggerate(kin, Q, FPS, style="happy", amount=1.0)

@@ -200,6 +200,7 @@ def test_cli_end_to_end(tmp_path, kin, walk, walk_stage):
     (["--link", "Head", "--at", "-0.2", "--impulse", "1,0,0"], "outside the motion"),
     (["--link", "Head", "--at", "0.5", "--impulse", "1,0"], "--impulse"),
     (["--link", "Head", "--at", "0.5", "--impulse", "1,0,0", "--point", "a,b,c"], "--point"),
+    (["--link", "Head", "--at", "0.5", "--impulse", "1e9,0,0"], "the response is made for at most 50 m/s"),
 ])
 def test_cli_bad_input(tmp_path, walk_stage, extra, fragment):
     before = digest(walk_stage)

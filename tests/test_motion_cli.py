@@ -86,6 +86,27 @@ def test_bad_input(tmp_path, keyed, command, extra, fragment):
     assert not layer.exists()
 
 
+@pytest.mark.parametrize("command", ["interpolate", "optimize"])
+def test_the_input_as_layer_is_refused_before_any_work(tmp_path, keyed, command):
+    path, _ = keyed
+    target = path
+    if command == "optimize":
+        target = tmp_path / "interp.usda"
+        assert modan("interpolate", path, "--layer", target).returncode == 0
+    before = digest(target)
+    result = modan(command, target, "--layer", target)  # the optimizer's progress bar once ran first
+    assert_one_line_error(result, "is the input file")
+    assert digest(target) == before
+
+
+def test_a_frame_rate_that_would_make_a_huge_grid_is_refused_before_any_work(tmp_path, keyed):
+    path, _ = keyed
+    layer = tmp_path / "out.usda"
+    result = modan("interpolate", path, "--fps", "1e9", "--layer", layer, timeout=60)  # was out of memory
+    assert_one_line_error(result, "1e+09 fps", "frames (at most 200000); choose a lower fps")
+    assert not layer.exists()
+
+
 def test_interpolate_holds_the_stage_pins_over_their_range(tmp_path, keyed):
     """A ModanPin (kind pin) with a target over time codes 3..9 holds on those frames; --no-stored-pins ignores it."""
     from modan_usd.character.annotations import StoredPin

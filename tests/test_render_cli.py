@@ -77,7 +77,8 @@ def test_render_real_usdskel_asset(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["nothing", "camera", "folder", "not_a_folder", "frames", "extension",
-                                  "no_hashes", "com_without_masses", "overlay", "size"])
+                                  "no_hashes", "com_without_masses", "overlay", "size", "msaa", "shutter",
+                                  "trail_joints_without_trails"])
 def test_bad_input_is_one_line_and_writes_nothing(walk, tmp_path, capsys, case):
     out = tmp_path / "out"
     out.mkdir()
@@ -105,6 +106,12 @@ def test_bad_input_is_one_line_and_writes_nothing(walk, tmp_path, capsys, case):
         expect = ("needs MODAN link masses",)
     elif case == "overlay":
         extra, expect = ["--overlays", "joints,bones"], ("overlay 'bones' does not exist", "trails")
+    elif case == "msaa":  # moderngl raised "the number of samples is invalid" from the renderer
+        extra, expect = ["--msaa", "3"], ("--msaa 3 must be one of 1, 2, 4, 8, 16",)
+    elif case == "shutter":
+        extra, expect = ["--motion-blur", "4", "--shutter", "7"], ("--shutter 7 must be in (0, 1] frames",)
+    elif case == "trail_joints_without_trails":  # was silently ignored
+        extra, expect = ["--trail-joints", "Head"], ("add --overlays trails",)
     else:
         extra, expect = ["--size", "640by480"], ("--size",)
     result = modan_in_process(capsys, "render", stage, "-o", pattern, *extra)

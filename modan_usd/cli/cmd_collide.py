@@ -44,11 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def parse_frames(text: str) -> np.ndarray:
-    """``"A:B"`` as the integer time codes A..B (inclusive).
+def parse_frames(text: str, first: float | None = None, last: float | None = None) -> np.ndarray:
+    """``"A:B"`` as the integer time codes A..B (inclusive), inside the stage's ``first..last`` when given.
 
     Raises:
-        InputError: For anything else.
+        InputError: For anything else (before any array of that size is made).
     """
     a, sep, b = text.partition(":")
     try:
@@ -57,6 +57,8 @@ def parse_frames(text: str) -> np.ndarray:
         raise InputError(f"--frames '{text}' must be A:B with two time codes") from None
     if not sep or not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
         raise InputError(f"--frames '{text}' must be A:B with finite A <= B")
+    if first is not None and last is not None and (lo < first - 1e-9 or hi > last + 1e-9):
+        raise InputError(f"--frames '{text}' is outside the stage's time codes {first:g}:{last:g}")
     times = np.arange(math.ceil(lo), math.floor(hi) + 1, dtype=float)
     if times.size == 0:
         raise InputError(f"--frames '{text}' holds no integer time code")
@@ -91,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     from modan_usd.solvers.collision.query import QueryOptions, query_motion
     from modan_usd.usd.character_reader import read_character
     from modan_usd.usd.collision_io import write_contacts
-    from modan_usd.usd.motion_io import read_motion
+    from modan_usd.usd.motion_io import read_motion, sample_times
     from modan_usd.usd.stage_io import open_edit_stage, open_stage, save_edit_layer
     from modan_usd.usd.stage_summary import stage_facts
 
@@ -100,7 +102,12 @@ def run(args: argparse.Namespace) -> int:
     mpu = float(facts["meters_per_unit"])
     character = read_character(stage, args.prim, require_links=False)
     kin = build_model(character)
-    times = parse_frames(args.frames) if args.frames else None
+    times = None
+    if args.frames:  # the stage's time code range, widened to the animation's samples
+        samples = sample_times(stage, args.prim)
+        first = min([float(facts["start_time_code"]), *samples[:1]])
+        last = max([float(facts["end_time_code"]), *samples[-1:]])
+        times = parse_frames(args.frames, first, last)
     try:
         times, Q = read_motion(stage, kin, times, args.prim)
     except ValueError as exc:  # scipy refuses NaN rotations

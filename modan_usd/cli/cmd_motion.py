@@ -89,6 +89,7 @@ def run_interpolate(args: argparse.Namespace) -> int:
     from modan_usd.usd.stage_io import open_edit_stage, save_edit_layer
 
     stage, kin = _load(args.stage, args.prim)
+    edit = open_edit_stage(args.stage, args.layer)  # a bad --layer fails before the work (nothing written yet)
     tcps = time_codes_per_second(stage)
     fps = args.fps or tcps
     key_codes, Qk = read_keys(stage, kin, args.prim)
@@ -103,7 +104,6 @@ def run_interpolate(args: argparse.Namespace) -> int:
         motion, _ = interpolate_dynamic(kin, keys, fps, args.method, contacts=contacts, pins=pins)
     else:
         motion = interpolate_configurations(kin, keys, fps, args.method)
-    edit = open_edit_stage(args.stage, args.layer)
     write_poses(edit, kin, motion.times_s * tcps, motion.Q, prim_path=args.prim)
     path = save_edit_layer(edit, args.layer, args.stage)
     payload = {"frames": motion.n_frames, "keys": int(motion.key_mask.sum()), "fps": fps, "method": args.method,
@@ -138,6 +138,7 @@ def run_optimize(args: argparse.Namespace) -> int:
         raise InputError(f"--max-iter {args.max_iter} must be >= 1")
     stage, kin = _load(args.stage, args.prim)
     motion, tcps = _motion_from_stage(stage, kin, args.prim)
+    edit = open_edit_stage(args.stage, args.layer)  # a bad --layer fails before the passes (nothing written yet)
     contacts = _contacts(stage, kin, motion.times_s, args.prim)
     options = OptimizeOptions(relaxation=args.relaxation, epsilon=args.tolerance, max_iter=args.max_iter,
                               keys=args.keys, tail_extrapolation=not args.plain_relaxation)
@@ -156,7 +157,6 @@ def run_optimize(args: argparse.Namespace) -> int:
         "limit_repair": [asdict(record) for record in result.repairs],
         "contacts": result.contacts.describe(motion.times_s),
     }
-    edit = open_edit_stage(args.stage, args.layer)
     anim = write_poses(edit, kin, motion.times_s * tcps, result.motion.Q, prim_path=args.prim)
     write_results(edit, anim, motion.times_s * tcps, result.tau_Nm, result.contact_forces_N,
                   result.contacts.active, result.root_residual, [p.name for p in result.contacts.points])

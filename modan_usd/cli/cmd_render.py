@@ -25,6 +25,7 @@ from modan_usd.errors import InputError
 
 INSTALL_HINT = "pip install 'modan-usd[viewer]' (moderngl, OpenImageIO, imgui-bundle)"
 MAX_SIZE = 16384
+MSAA_SAMPLES = (1, 2, 4, 8, 16)  # what GL drivers take for a multisampled framebuffer
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -156,8 +157,10 @@ def render_stage(stage_path: str | os.PathLike[str], output: str | os.PathLike[s
     width, height = size
     if motion_blur < 1:
         raise InputError(f"--motion-blur {motion_blur} must be >= 1 (1 means no blur)")
-    if msaa < 1:
-        raise InputError(f"--msaa {msaa} must be >= 1")
+    if msaa not in MSAA_SAMPLES:
+        raise InputError(f"--msaa {msaa} must be one of {', '.join(map(str, MSAA_SAMPLES))} (1 means off)")
+    if not 0.0 < shutter <= 1.0:
+        raise InputError(f"--shutter {shutter:g} must be in (0, 1] frames (0.5: a 180-degree shutter, 1: 360)")
     pb = _viewer()
     from modan_usd.usd.render_io import read_camera, read_render_data
     from modan_usd.usd.stage_io import open_stage
@@ -214,6 +217,8 @@ def _check_overlays(scene: Any, overlays: Any) -> None:
     if overlays.com and not scene.has_masses():
         raise InputError("overlay 'com' needs MODAN link masses (ModanLinkAPI); this stage has none "
                          "(run 'modan rig' on it first)")
+    if overlays.trail_joints and not overlays.trails:
+        raise InputError("--trail-joints names the joints of the trails overlay; add --overlays trails")
     if overlays.trails and overlays.trail_joints:
         names = sorted({n for t in scene.tracks for n in t.names})
         unknown = [n for n in overlays.trail_joints if n not in names]

@@ -50,6 +50,9 @@ from modan_usd.reuse.ranges import clamp_to_ranges
 from modan_usd.reuse.retarget import character_roles, size_of
 
 STYLES: tuple[str, ...] = ("proud", "dejected", "custom")
+#: The largest amount: proud then leans the trunk 100 deg back and custom swings 11x; dejected stops the
+#: legs' swing from amount 5 on. Beyond it the offsets wrap round and the stride runs away.
+MAX_AMOUNT = 10.0
 TRUNK = ("spine_lower", "spine_upper", "chest")
 HEAD = ("neck", "head")
 
@@ -212,7 +215,7 @@ def exaggerate(kin: KinematicModel, Q: np.ndarray, fps: float, *, style: str, am
         Q: (F, nq) motion on a uniform grid.
         fps: Its frames per second.
         style: ``proud``, ``dejected`` or ``custom``.
-        amount: A >= 0 (0: unchanged up to the contact solve).
+        amount: A in [0, MAX_AMOUNT] (0: unchanged up to the contact solve).
         roles: Roles or link names to style (default: every joint the style touches;
             required for ``custom``).
         plants: Plant detection thresholds.
@@ -222,12 +225,14 @@ def exaggerate(kin: KinematicModel, Q: np.ndarray, fps: float, *, style: str, am
         The result.
 
     Raises:
-        InputError: For an unknown style, a negative amount, unknown roles or links.
+        InputError: For an unknown style, an amount outside [0, MAX_AMOUNT], unknown roles or links.
     """
     if style not in STYLES:
         raise InputError(f"style '{style}' does not exist; styles are: {', '.join(STYLES)}")
     if not np.isfinite(amount) or amount < 0:
         raise InputError(f"--amount {amount} must be a number >= 0")
+    if amount > MAX_AMOUNT:
+        raise InputError(f"--amount {amount:g} is out of range; valid: 0 to {MAX_AMOUNT:g} (1: the full style)")
     if style == "custom" and not roles:
         raise InputError("the custom style needs --roles (roles or link names whose deviation to scale)")
     Q = np.atleast_2d(np.asarray(Q, dtype=float))

@@ -34,6 +34,9 @@ from modan_usd.solvers.motion.contacts import ContactPoint
 
 # relative cut-off of the pseudo-inverse of the contact Schur complement (redundant point rows)
 PINV_RCOND = 1e-10
+#: Largest velocity jump of the hit point the rigid-body impact model is used for, m/s: a boxer's punch
+#: lands at about 10 m/s and moves a head by a few; far above it the body would break, not swing.
+MAX_POINT_SPEED_MPS = 50.0
 
 
 @dataclass(frozen=True)
@@ -133,7 +136,8 @@ def impulse_jump(kin: KinematicModel, q: np.ndarray, link: str, impulse_Ns: np.n
         The jump.
 
     Raises:
-        InputError: For an unknown link or a non-finite impulse or point.
+        InputError: For an unknown link, a non-finite impulse or point, or an impulse that would make
+            the hit point jump by more than ``MAX_POINT_SPEED_MPS``.
     """
     index = kin.character.index(link)
     J = np.asarray(impulse_Ns, dtype=float).reshape(3)
@@ -154,6 +158,11 @@ def impulse_jump(kin: KinematicModel, q: np.ndarray, link: str, impulse_Ns: np.n
     dv_n, _ = constrained_solve(factor, Jc, Jp.T @ n, np.zeros(Jc.shape[0]))
     inv_m = float(n @ (Jp @ dv_n))
     m_eff = 1.0 / inv_m if inv_m > 1e-15 else float("inf")
+    speed = float(np.linalg.norm(Jp @ dv))
+    if speed > MAX_POINT_SPEED_MPS:
+        raise InputError(f"an impulse of {norm:g} N s on '{link}' makes the hit point jump by {speed:.4g} m/s; "
+                         f"the response is made for at most {MAX_POINT_SPEED_MPS:g} m/s (a hard punch moves "
+                         f"a head by a few m/s): choose a smaller impulse")
     return ImpulseJump(dv=dv, point_velocity_jump_mps=Jp @ dv, effective_mass_kg=m_eff,
                        contact_impulses_Ns=lam, point_world_m=p_world)
 

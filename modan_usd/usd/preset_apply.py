@@ -39,7 +39,7 @@ from modan_usd.errors import InputError, StageError
 from modan_usd.usd.character_reader import find_skel_root, read_character
 from modan_usd.usd.presets import NS, PRESET_PREFIX, Preset, load_preset
 from modan_usd.usd.rig import anchored_layer, copy_layer_metadata
-from modan_usd.usd.stage_io import open_stage, save_layer_atomic
+from modan_usd.usd.stage_io import open_layer, open_stage, save_layer_atomic
 
 SCALED_PREFIX = "_ModanScaled_"
 F = Sdf.ValueTypeNames
@@ -116,13 +116,7 @@ def _work_layer(layer_path: Path, fresh: bool) -> Sdf.Layer:
     """The apply layer in memory: a copy of the existing one (unless ``fresh``), anchored in its folder."""
     work = anchored_layer(layer_path)
     if not fresh and layer_path.exists():
-        try:
-            existing = Sdf.Layer.FindOrOpen(str(layer_path.resolve()))
-        except Tf.ErrorException:
-            existing = None
-        if existing is None:
-            raise StageError(f"--layer '{layer_path}' exists but is not a readable USD layer")
-        work.TransferContent(existing)
+        work.TransferContent(open_layer(layer_path, f"--layer '{layer_path}'"))
     return work
 
 

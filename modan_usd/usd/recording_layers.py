@@ -34,7 +34,7 @@ from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.character.pose import q_to_local
 from modan_usd.errors import StageError
 from modan_usd.usd.motion_io import animation_of, sample_times
-from modan_usd.usd.stage_io import save_layer_atomic
+from modan_usd.usd.stage_io import save_layer_atomic, tf_error_detail
 
 MOTION_ATTRIBUTES = ("translations", "rotations")
 F = Sdf.ValueTypeNames
@@ -181,8 +181,8 @@ def load_into_root(stage: Usd.Stage, path: str | os.PathLike[str]) -> None:
     """
     try:
         source = Sdf.Layer.OpenAsAnonymous(str(Path(path).resolve()))
-    except Exception:  # pxr raises Tf.ErrorException for a damaged file
-        source = None
+    except Exception as exc:  # pxr raises Tf.ErrorException for a damaged file
+        raise StageError(f"'{path}' is not a readable USD layer: {tf_error_detail(exc)}") from None
     if source is None:
         raise StageError(f"'{path}' is not a readable USD layer")
     stage.GetRootLayer().TransferContent(source)

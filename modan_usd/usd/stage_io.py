@@ -14,6 +14,7 @@ The rules every command follows (``docs/cli.md``):
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 import uuid
 from pathlib import Path
@@ -28,6 +29,44 @@ USD_EXTENSIONS = (".usd", ".usda", ".usdc", ".usdz")
 def _check_usd_path(path: Path) -> None:
     if path.suffix.lower() not in USD_EXTENSIONS:
         raise InputError(f"'{path}' is not a USD file name; use one of {', '.join(USD_EXTENSIONS)}")
+
+
+def tf_error_detail(exc: BaseException) -> str:
+    """The reasons in a pxr error's text, without its source locations: one line for a message.
+
+    A ``Tf.ErrorException`` reads ``Error in 'function' at line N in file F : 'reason'`` once per
+    error, the root cause first (e.g. a parse error with its file, line and column) and USD's
+    generic "Failed to open layer" last. The reasons are kept, the generic one only when alone.
+    """
+    reasons = []
+    for chunk in re.split(r"\s*Error in '", str(exc)):
+        head, sep, reason = chunk.partition("' : '")
+        if not sep:
+            head, sep, reason = chunk.partition(" : '")
+        text = " ".join((reason if sep else chunk).strip().rstrip("'").split())
+        if text and text not in reasons:
+            reasons.append(text)
+    specific = [r for r in reasons if not r.startswith("Failed to open layer")]
+    return "; ".join(specific or reasons) or type(exc).__name__
+
+
+def open_layer(path: Path, what: str) -> Sdf.Layer:
+    """``Sdf.Layer.FindOrOpen`` of an existing file, with one clear error when it cannot be read.
+
+    Args:
+        path: The layer file.
+        what: How the message names it (e.g. ``"--layer 'edits.usda'"``).
+
+    Raises:
+        StageError: When the file is not a readable USD layer (the reason from USD included).
+    """
+    try:
+        layer = Sdf.Layer.FindOrOpen(str(path.resolve()))
+    except Exception as exc:  # pxr raises Tf.ErrorException (a parse error, a damaged crate file)
+        raise StageError(f"{what} exists but is not a readable USD layer: {tf_error_detail(exc)}") from None
+    if layer is None:
+        raise StageError(f"{what} exists but is not a readable USD layer")
+    return layer
 
 
 def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
@@ -51,9 +90,7 @@ def open_stage(path: str | os.PathLike[str]) -> Usd.Stage:
     try:
         stage = Usd.Stage.Open(str(path.resolve()), Usd.Stage.LoadAll)
     except Exception as exc:  # pxr raises Tf.ErrorException with a multi-line text
-        first = str(exc).strip().splitlines()
-        detail = first[-1].strip() if first else type(exc).__name__
-        raise StageError(f"'{path}' is not a readable USD file ({detail})") from None
+        raise StageError(f"'{path}' is not a readable USD file: {tf_error_detail(exc)}") from None
     if stage is None:
         raise StageError(f"'{path}' is not a readable USD file")
     return stage
@@ -156,9 +193,7 @@ def open_edit_stage(input_path: str | os.PathLike[str], layer_path: str | os.Pat
         raise InputError(f"cannot write --layer '{layer_path}': folder '{folder}' does not exist or is not writable")
     relative = os.path.relpath(input_path, folder)
     if layer_path.exists():
-        layer = Sdf.Layer.FindOrOpen(str(layer_path.resolve()))
-        if layer is None:
-            raise StageError(f"--layer '{layer_path}' exists but is not a readable USD layer")
+        layer = open_layer(layer_path, f"--layer '{layer_path}'")
         if not any(Path(layer.ComputeAbsolutePath(p)).resolve() == input_path for p in layer.subLayerPaths):
             layer.subLayerPaths.append(relative)
     else:

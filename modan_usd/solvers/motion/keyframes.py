@@ -20,6 +20,7 @@ from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.errors import InputError
 
 #: How far a key time may sit from the frame grid, s.
+MAX_FRAMES = 200_000  # a frame grid's largest size (about 30 min at 120 fps; each frame is posed and optimized)
 GRID_TOLERANCE_S = 1e-6
 #: How far from 1 a quaternion's norm may be before the input is refused.
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -160,6 +161,9 @@ def frame_grid(keys: Keyframes, fps: float) -> tuple[np.ndarray, np.ndarray]:
         raise InputError(f"fps {fps} must be a positive number")
     t0 = float(keys.times_s[0])
     steps = (keys.times_s - t0) * fps
+    if steps[-1] + 1 > MAX_FRAMES:
+        raise InputError(f"{fps:g} fps over the keys' {keys.times_s[-1] - t0:g} s would make {steps[-1] + 1:.3g} "
+                         f"frames (at most {MAX_FRAMES}); choose a lower fps")
     key_frames = np.rint(steps).astype(int)
     off = np.abs(steps - key_frames) / fps
     if off.max() > GRID_TOLERANCE_S:

@@ -120,3 +120,42 @@ def test_truncated_file_and_wrong_channel_count_change_no_file(tmp_path):
     wrong.write_text("\n".join(lines) + "\n")
     code = main(["import-bvh", str(wrong), "-o", str(out)])
     assert code == 2 and digest(out) == before
+
+
+OUT_OF_RANGE_BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Spine
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 10 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+0 90 0 0 0 0 0 0 0
+0 {value} 1 0 5 0 0 3 0
+"""
+
+
+@pytest.mark.parametrize(("value", "extra", "fragment"), [
+    ("1e300", [], "frame 1 has the value 1e+300, beyond any unit's range"),  # was written as inf, exit 0
+    ("90", ["--scale", "1e300"], "the character would be 1.223e+301 m tall"),  # was an OverflowError traceback
+    ("90", ["--height", "1e9"], "valid: 0.05 to 50 m"),
+    ("90", ["--mass", "1e300"], "--mass 1e+300 kg is out of range"),  # was accepted
+    ("90", ["--fps", "1e9"], "would make 3.33e+07 frames (at most 200000)"),  # was resampled for minutes
+])
+def test_numbers_no_character_can_have_are_refused(tmp_path, value, extra, fragment):
+    bvh = tmp_path / "tiny.bvh"
+    bvh.write_text(OUT_OF_RANGE_BVH.replace("{value}", value))
+    out = tmp_path / "tiny.usda"
+    result = modan("import-bvh", bvh, "-o", out, *extra, timeout=120)
+    assert_one_line_error(result, fragment)
+    assert not out.exists()

@@ -88,6 +88,12 @@ def test_unreachable_target_writes_nothing_and_exits_1(tmp_path, base):
     (["--time", "50", "--drag", "LeftHand=0.5,1.2,0.2"], "outside the stage's range"),
     (["--orient", "LeftHand=2,0,0,0"], "unit quaternion"),
     (["--level", "LeftHand=-1", "--drag", "LeftHand=0.5,1.2,0.2"], ">= 0"),
+    # conflicting or idle conditions were resolved silently (the last target won, the weight was dropped)
+    (["--drag", "LeftHand=0.5,1.2,0.2", "--drag", "LeftHand=0.4,1.2,0.2"], "--drag names link 'LeftHand' twice"),
+    (["--orient", "Head=1,0,0,0", "--orient", "Head=0,1,0,0"], "--orient names link 'Head' twice"),
+    (["--pin", "Head", "--orient", "Head=1,0,0,0"], "both pinned and turned"),
+    (["--level", "Head=2", "--drag", "LeftHand=0.5,1.2,0.2"], "'Head' is not pinned, dragged or turned"),
+    (["--importance", "Head=2", "--drag", "LeftHand=0.5,1.2,0.2"], "no condition to weigh"),
     (["--drag", "LeftHand=0.5,1.2,0.2", "--layer", "/nonexistent/dir/l.usda"], "cannot write"),
 ])
 def test_bad_input(tmp_path, base, args, fragment):

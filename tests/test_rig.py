@@ -270,3 +270,17 @@ def test_cli_bad_input_one_line_no_output(tmp_path, args, fragments):
     result = modan(*[a.replace("{tmp}", str(tmp_path)) for a in args])
     assert_one_line_error(result, *fragments)
     assert {p.name: digest(p) for p in tmp_path.iterdir()} == before
+
+
+@pytest.mark.parametrize(("extra", "fragment"), [
+    (["--mass", "1e300"], "--mass 1e+300 kg is out of range; valid: 0.1 to 100000 kg"),  # was a Pinocchio traceback
+    (["--mass", "1e-300"], "--mass 1e-300 kg is out of range"),  # was a 0 kg character
+    (["--height", "1e9"], "the character would be 1e+09 m tall (--height); valid: 0.05 to 50 m"),  # was accepted
+    (["--height", "1e-9"], "valid: 0.05 to 50 m"),  # was "cannot estimate the height ... give --height"
+])
+def test_cli_sizes_no_character_can_have_are_refused(tmp_path, extra, fragment):
+    source = _unrigged_builder(tmp_path, 40, rename=False)
+    before = {p.name: digest(p) for p in tmp_path.iterdir()}
+    result = modan("rig", source, "-o", tmp_path / "out.usda", *extra)
+    assert_one_line_error(result, fragment)
+    assert {p.name: digest(p) for p in tmp_path.iterdir()} == before

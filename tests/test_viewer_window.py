@@ -145,6 +145,15 @@ def test_a_stage_without_a_character_opens_and_says_so(tmp_path):
     assert (tmp_path / "e.png").exists()
 
 
+def test_a_script_event_that_does_nothing_ends_the_run_with_its_message(walk, tmp_path):
+    from cli_helpers import assert_one_line_error
+
+    script = tmp_path / "events.json"
+    script.write_text('[{"at": 1, "type": "click"}]')  # was replayed as nothing at all
+    result = view(walk, "--frames", 5, "--script", script)
+    assert_one_line_error(result, "--script: event", "does nothing: it needs one of action, key")
+
+
 def test_bad_input_is_one_line(walk, tmp_path):
     from cli_helpers import assert_one_line_error
 

@@ -10,7 +10,8 @@ gizmo's x translate handle), ``{"mouse_along_gizmo": ["x", px]}`` (px along
 that axis on screen), ``{"press": BUTTON}``, ``{"release":
 BUTTON}``, ``{"key": "p"}`` (down this frame, up the next; ``"shift+k"``,
 ``"ctrl+s"`` hold the modifier too) and ``{"text": "4.5"}``. Actions call the app directly:
-``{"action": NAME, ...}`` with the names of :data:`ACTIONS`.
+``{"action": NAME, ...}`` with the names of :data:`ACTIONS`. An event with none of these keys
+(:data:`EVENT_KEYS`) ends the run with its message.
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ def _select(app: App, event: dict[str, Any]) -> None:
 def _mute(app: App, event: dict[str, Any]) -> None:
     app.mute_span(int(event.get("span", -1)), event.get("muted"))
 
+
+#: The keys that make an event do something (an event may also carry ``at`` and its action's arguments)
+EVENT_KEYS = frozenset({"mouse_to_link", "mouse_to", "mouse_to_widget", "mouse_to_gizmo", "mouse_along_gizmo",
+                        "mouse_by", "press", "release", "text", "key", "key_up", "action"})
 
 ACTIONS: dict[str, Any] = {
     "play": lambda app, e: app.toggle_play(),
@@ -109,6 +114,8 @@ def replay(app: App) -> None:
     io = imgui.get_io()
     while app.script and int(app.script[0].get("at", 0)) <= app.state.frame:
         event = app.script.pop(0)
+        if not EVENT_KEYS.intersection(event):
+            raise ValueError(f"event {event} does nothing: it needs one of {', '.join(sorted(EVENT_KEYS))}")
         if "mouse_to_link" in event:
             app._mouse = link_pixel(app, event["mouse_to_link"])
         if "mouse_to" in event:

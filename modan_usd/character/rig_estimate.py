@@ -34,8 +34,33 @@ import numpy as np
 from modan_usd.character.humanoid import PRESET_DOFS, build_humanoid
 from modan_usd.character.model import Character, Link
 from modan_usd.character.pinocchio_model import build_model, link_placements
+from modan_usd.errors import InputError
 
 BMI_KG_M2 = 22.0
+#: Statures and given body masses a rig or an import accepts: wide enough for a doll or a giant robot;
+#: outside them the unit is wrong (a scale off by powers of ten) and the attribute estimates overflow
+HEIGHT_RANGE_M = (0.05, 50.0)
+MASS_RANGE_KG = (0.1, 1e5)
+
+
+def check_size(height_m: float, mass_kg: float | None, *, height_reason: str) -> None:
+    """Refuse a stature or a given mass outside :data:`HEIGHT_RANGE_M`, :data:`MASS_RANGE_KG`.
+
+    Args:
+        height_m: The stature the attributes will be estimated for, m.
+        mass_kg: The given body mass, kg (None: estimated from the height, always in range).
+        height_reason: Where the height came from, for the message.
+
+    Raises:
+        InputError: One line with the valid range.
+    """
+    lo, hi = HEIGHT_RANGE_M
+    if not (np.isfinite(height_m) and lo <= height_m <= hi):
+        raise InputError(f"the character would be {height_m:.4g} m tall ({height_reason}); valid: {lo:g} to "
+                         f"{hi:g} m")
+    lo, hi = MASS_RANGE_KG
+    if mass_kg is not None and not (np.isfinite(mass_kg) and lo <= mass_kg <= hi):
+        raise InputError(f"--mass {mass_kg:g} kg is out of range; valid: {lo:g} to {hi:g} kg")
 REFERENCE_HEIGHT_M, REFERENCE_MASS_KG = 1.75, 70.0
 DEFAULT_LIMIT_DEG = 90.0
 DEFAULT_TORQUE_NM = 100.0

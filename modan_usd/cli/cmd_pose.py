@@ -42,6 +42,8 @@ def _pairs(items: list[str], flag: str) -> list[tuple[str, str]]:
         if "=" not in item:
             raise InputError(f"{flag} '{item}' must look like LINK=VALUE")
         link, value = item.split("=", 1)
+        if any(seen == link.strip() for seen, _ in out):
+            raise InputError(f"{flag} names link '{link.strip()}' twice; give it once")
         out.append((link.strip(), value.strip()))
     return out
 
@@ -89,15 +91,23 @@ def run(args: argparse.Namespace) -> int:
         if abs(np.linalg.norm([w, x, y, z]) - 1.0) > 1e-3:
             raise InputError(f"--orient {link}={v} is not a unit quaternion (norm {np.linalg.norm([w, x, y, z]):.4f})")
         orients[link] = Rotation.from_quat([x, y, z, w]).as_matrix()
-    for link in [*args.pin, *drags, *orients, *levels, *importance]:
+    pins = list(dict.fromkeys(args.pin))  # a link pinned twice is pinned once
+    for link in [*pins, *drags, *orients, *levels, *importance]:
         character.index(link)
-    for link in args.pin:
+    for link in pins:
         if link in drags:
             raise InputError(f"link '{link}' is both pinned and dragged to another point; choose one")
+        if link in orients:
+            raise InputError(f"link '{link}' is both pinned and turned by --orient; choose one")
+    for flag, given in (("--level", levels), ("--importance", importance)):
+        idle = [link for link in given if link not in {*pins, *drags, *orients}]
+        if idle:
+            raise InputError(f"{flag} {idle[0]}: '{idle[0]}' is not pinned, dragged or turned in this call, so "
+                             "it has no condition to weigh")
     def extra(link: str, default_level: int) -> dict[str, Any]:
         return {"level": levels.get(link, default_level), "importance": importance.get(link, 1.0)}
     # default priorities: pins (0) are never disturbed by drags (1); posture comes last
-    conditions: list[Any] = [Pin(link, "both", **extra(link, 0)) for link in args.pin]
+    conditions: list[Any] = [Pin(link, "both", **extra(link, 0)) for link in pins]
     conditions += [Drag(link, p, R_world_target=orients.get(link), **extra(link, 1)) for link, p in drags.items()]
     conditions += [Pin(link, "orientation", R_world_target=R, **extra(link, 1))
                    for link, R in orients.items() if link not in drags]

@@ -27,6 +27,9 @@ from modan_usd.errors import InputError, unknown_name
 
 CHANNELS: tuple[str, ...] = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 _CANONICAL = {name.lower(): name for name in CHANNELS}
+#: The largest channel value read: 1e7 is 100 km in centimetres or 28000 turns in degrees; above it a value
+#: is a damaged file (and would overflow the stage's 32-bit floats once scaled)
+MAX_CHANNEL_VALUE = 1e7
 
 
 class BvhError(InputError):
@@ -316,6 +319,12 @@ def _parse_motion(lines: list[str], start: int, n_channels: int, source: str) ->
     if not finite.all():
         k = int(np.flatnonzero(~finite)[0])
         raise BvhError(f"{source} line {numbers[k] + 1}: frame {k} has a non-finite value")
+    plausible = (np.abs(motion) <= MAX_CHANNEL_VALUE).all(axis=1)
+    if not plausible.all():
+        k = int(np.flatnonzero(~plausible)[0])
+        worst = float(motion[k][np.argmax(np.abs(motion[k]))])
+        raise BvhError(f"{source} line {numbers[k] + 1}: frame {k} has the value {worst:g}, beyond any unit's "
+                       f"range (at most {MAX_CHANNEL_VALUE:g} in size)")
     return frame_time, motion
 
 

@@ -26,13 +26,14 @@ import numpy as np
 
 from modan_usd.character.model import Character, Link
 from modan_usd.character.pinocchio_model import build_model
-from modan_usd.character.rig_estimate import BMI_KG_M2, choose_preset, estimate_links
+from modan_usd.character.rig_estimate import BMI_KG_M2, check_size, choose_preset, estimate_links
 from modan_usd.errors import InputError
 from modan_usd.reuse.bvh import Bvh
 from modan_usd.reuse.bvh_kinematics import local_quaternions
 from modan_usd.reuse.bvh_units import Units, choose_units, stature
 from modan_usd.reuse.mapping import RoleMap, assign_roles, leaf_name
 from modan_usd.reuse.resample import resample, uniform_times
+from modan_usd.solvers.motion.keyframes import MAX_FRAMES
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -151,6 +152,7 @@ def import_bvh(bvh: Bvh, *, scale: float | None = None, height_m: float | None =
                          limit_low_rad=np.zeros(0) if joint.parent < 0 else np.full(3, -np.pi),
                          limit_high_rad=np.zeros(0) if joint.parent < 0 else np.full(3, np.pi), role=roles[i]))
     height = raw_height * s
+    check_size(height, mass_kg, height_reason=f"{units.reason}; check --scale or --height")
     mass = float(mass_kg) if mass_kg is not None else BMI_KG_M2 * height**2
     T_world = np.tile(np.eye(4), (len(bare), 1, 1))
     T_world[:, :3, 3] = rest * s
@@ -172,6 +174,10 @@ def import_bvh(bvh: Bvh, *, scale: float | None = None, height_m: float | None =
     if fps is not None and abs(fps - rate) > 1e-9:
         if not np.isfinite(fps) or fps <= 0:
             raise InputError(f"--fps {fps} must be a positive number")
+        if (bvh.n_frames - 1) / rate * fps + 1 > MAX_FRAMES:
+            raise InputError(f"--fps {fps:g} over the file's {(bvh.n_frames - 1) / rate:g} s would make "
+                             f"{(bvh.n_frames - 1) / rate * fps + 1:.3g} frames (at most {MAX_FRAMES}); "
+                             "choose a lower fps")
         new_s = uniform_times((bvh.n_frames - 1) / rate, fps)
         Q = resample(kin, times / rate, Q, new_s)
         notes.append(f"resampled from {rate:g} to {fps:g} frames per second ({bvh.n_frames} -> {len(new_s)} frames)")

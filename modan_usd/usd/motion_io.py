@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 
 from modan_usd.character.pinocchio_model import KinematicModel
 from modan_usd.character.pose import local_to_q, q_to_local
-from modan_usd.errors import StageError
+from modan_usd.errors import InputError, StageError
 from modan_usd.usd.character_reader import read_skeleton, to_numpy
 
 
@@ -105,7 +105,12 @@ def write_motion(stage: Usd.Stage, kin: KinematicModel, times: np.ndarray, Q: np
     layer = stage.GetEditTarget().GetLayer()
     path_t = stage.GetEditTarget().MapToSpecPath(t_attr.GetPath())
     path_r = stage.GetEditTarget().MapToSpecPath(r_attr.GetPath())
-    trans32, quat32 = trans.astype(np.float32), quat.astype(np.float32)
+    with np.errstate(over="ignore"):
+        trans32, quat32 = trans.astype(np.float32), quat.astype(np.float32)
+    if not (np.isfinite(trans32).all() and np.isfinite(quat32).all()):
+        worst = float(np.abs(trans).max()) if trans.size else float("nan")
+        raise InputError(f"the motion cannot be written: its joint translations reach {worst:.3g} stage units, "
+                         "beyond the range of the 32-bit floats UsdSkel stores (or are not finite)")
     with Sdf.ChangeBlock():
         for f, t in enumerate(times):
             layer.SetTimeSample(path_t, float(t), Vt.Vec3fArray.FromNumpy(trans32[f]))

@@ -24,6 +24,7 @@ from modan_usd.character.pinocchio_model import build_model, link_placements
 from modan_usd.character.rig_estimate import (
     BMI_KG_M2,
     LinkSource,
+    check_size,
     choose_preset,
     estimate_height_m,
     estimate_links,
@@ -158,9 +159,11 @@ def estimate_rig(stage: Usd.Stage, prim_path: str | None = None, *, dof: int | N
     height_source = "given"
     if height_m is None:
         height_m, height_source = estimate_height_m(points, T_world[:, :3, 3], bare.up_vector, dof)
-    if not np.isfinite(height_m) or height_m < 1e-3:
+    if height_source != "given" and (not np.isfinite(height_m) or height_m < 1e-3):
         raise InputError(f"cannot estimate the height of {skel.skel_root.GetPath()} (it has no extent); "
                          "give --height")
+    check_size(height_m, mass_kg, height_reason="--height" if height_source == "given" else
+               f"estimated from the {height_source}; give --height")
     mass_source = "given" if mass_kg is not None else "height"
     mass_kg = float(mass_kg) if mass_kg is not None else BMI_KG_M2 * height_m**2
     links, sources = estimate_links(list(bare.links), T_world, [g.role for g in roles], points, owners,

@@ -113,7 +113,7 @@ class DynamicsWorkspace:
                 buffers.drop_inverse(frames)
 
     def sweep(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray, *, inertia: bool = True, slot: int = 0,
-              g_from: tuple[np.ndarray, np.ndarray] | None = None) -> Sweep:
+              g_from: tuple[np.ndarray, np.ndarray] | None = None, forces: bool = True) -> Sweep:
         """Run the per-frame Pinocchio calls.
 
         With ``inertia``, the configuration-only quantities (``M``, ``M^-1``, contact-point Jacobians
@@ -132,6 +132,8 @@ class DynamicsWorkspace:
                 the same slot (callers keep one evaluation per slot and never write into them).
             g_from: ``(same (F,), g (F, nv))``: frames whose ``q, v, a`` equal those ``g`` was computed at
                 (RNEA's only inputs), which take their ``g`` from there instead of calling RNEA.
+            forces: Compute ``g`` by RNEA; False (with ``inertia``) leaves the sweep's ``g`` None, for
+                callers that read only the configuration's quantities (the contact polish).
 
         Returns:
             The stacked quantities.
@@ -157,7 +159,9 @@ class DynamicsWorkspace:
         world = pin.Convention.WORLD
         rnea, crba = pin.rnea, pin.crba
         rows_q = list(Q)  # row views, made in one call
-        if g_from is None:
+        if not forces:
+            g = None
+        elif g_from is None:
             if F:  # pin.rnea returns a new array each call: stacked in one go
                 g = np.array([rnea(model, data, q, v, a) for q, v, a in zip(rows_q, list(V), list(A), strict=True)])
         else:

@@ -34,7 +34,7 @@ def polish(run: Relaxation, Q: np.ndarray, *, lock: bool = False) -> np.ndarray:
     locked = np.zeros_like(zeros, dtype=bool)
     best = (np.inf, Q)
     for step in range(run.options.polish_steps + 1):
-        sw = run.evaluator.workspace.sweep(Q, zeros, zeros)
+        sw = run.evaluator.workspace.sweep(Q, zeros, zeros, forces=False)  # positions only: no RNEA
         projector = run._projector(sw, locked)
         worst = projector.rows.worst_m
         if worst < best[0]:

@@ -20,7 +20,7 @@ class Sweep:
     """Per-frame dynamics quantities, stacked over frames.
 
     Attributes:
-        g: (F, nv) inverse-dynamics generalized forces ``M a + b``.
+        g: (F, nv) inverse-dynamics generalized forces ``M a + b``, or None for a sweep of positions only.
         inertia: (F, nv, nv) the slot's array of the joint-space inertia (read :attr:`M`), or None.
         J_points: (F, P, 3, nv) Jacobians of the contact points (world axes).
         p_points: (F, P, 3) world positions of the contact points, m.
@@ -32,7 +32,7 @@ class Sweep:
         settle: Completes ``M`` (the frames still to copy from the other slot) before it is read, or None.
     """
 
-    g: np.ndarray
+    g: np.ndarray | None
     inertia: np.ndarray | None
     J_points: np.ndarray
     p_points: np.ndarray

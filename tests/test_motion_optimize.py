@@ -28,6 +28,7 @@ from modan_usd.solvers.motion import (
     interpolate_configurations,
     optimize_motion,
 )
+from modan_usd.solvers.motion.friction import DistributionSettings
 
 G = 9.80665
 MOTIONS = ("vertical_jump", "walk", "stand_up", "backflip")
@@ -245,6 +246,15 @@ def test_contacts_that_cannot_hold_the_motion_are_reported():
     (OptimizeOptions(limit_repair=RepairSettings(window=0)), "limit_repair: window >= 1"),
     (OptimizeOptions(limit_repair=RepairSettings(margin=1.0)), "limit_repair: margin 1 must be in [0, 1)"),
     (OptimizeOptions(limit_repair=RepairSettings(fd_step=0.0)), "fd_step 0 > 0"),
+    # these were taken as given: a NaN damping ran to the end and returned a result
+    (OptimizeOptions(stance_damping=float("nan")), "stance_damping nan must be a finite number >= 0"),
+    (OptimizeOptions(proximity=-1.0), "proximity -1 must be a finite number >= 0"),
+    (OptimizeOptions(joint_proximity=0.0), "joint_proximity 0 must be a finite number > 0"),
+    (OptimizeOptions(excess_weight=float("inf")), "excess_weight inf must be a finite number >= 0"),
+    (OptimizeOptions(residual_tolerance_force_N=0.0), "residual_tolerance_force_N 0 must be a finite number > 0"),
+    (OptimizeOptions(torque_margin=1.0), "torque_margin 1 must be in [0, 1)"),
+    (OptimizeOptions(line_search_steps=-1), "line_search_steps -1 must be >= 0"),
+    (OptimizeOptions(distribution=DistributionSettings(regularization=0.0)), "distribution: length_scale_m and"),
 ])
 def test_bad_options_are_one_line_errors(options, message):
     kin = motions.humanoid()

@@ -125,8 +125,7 @@ def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions)
         raise InputError(f"dynamics '{options.dynamics}' does not exist; modes are: {', '.join(DYNAMICS_MODES)}")
     if not options.max_step > 0.0:
         raise InputError(f"max_step {options.max_step:g} must be > 0")
-    if options.held_weight < 0.0:
-        raise InputError(f"held_weight {options.held_weight:g} must be >= 0")
+    _check_numbers(options)
     repair = options.limit_repair
     if repair.window < 1 or repair.max_span < 3 or repair.max_rounds < 0 or repair.attempts < 1 \
             or repair.clamp_sweeps < 0 or repair.patience < 1:
@@ -141,3 +140,29 @@ def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions)
     return k, eps
 
 
+def _check_numbers(options: OptimizeOptions) -> None:
+    """Every weight, tolerance and count of the settings in its range (NaN is in none)."""
+    at_least_zero = {"held_weight": options.held_weight, "stance_damping": options.stance_damping,
+                     "excess_weight": options.excess_weight, "proximity": options.proximity,
+                     "projection_stiffness": options.projection_stiffness}
+    above_zero = {"joint_proximity": options.joint_proximity, "contact_tolerance_m": options.contact_tolerance_m,
+                  "max_step": options.max_step, "residual_tolerance_force_N": options.residual_tolerance_force_N,
+                  "residual_tolerance_torque_Nm": options.residual_tolerance_torque_Nm}
+    for name, value in at_least_zero.items():
+        if value is not None and not (np.isfinite(value) and value >= 0.0):
+            raise InputError(f"{name} {value:g} must be a finite number >= 0")
+    for name, value in above_zero.items():
+        if value is not None and not (np.isfinite(value) and value > 0.0):
+            raise InputError(f"{name} {value:g} must be a finite number > 0")
+    if not (np.isfinite(options.torque_margin) and 0.0 <= options.torque_margin < 1.0):
+        raise InputError(f"torque_margin {options.torque_margin:g} must be in [0, 1)")
+    for name, count in (("line_search_steps", options.line_search_steps), ("polish_steps", options.polish_steps)):
+        if count < 0:
+            raise InputError(f"{name} {count} must be >= 0")
+    dist = options.distribution
+    if not (np.isfinite(dist.length_scale_m) and dist.length_scale_m > 0.0 and np.isfinite(dist.regularization)
+            and dist.regularization > 0.0 and dist.edges >= 3 and np.isfinite(dist.limit_weight)
+            and dist.limit_weight >= 0.0 and dist.limit_updates >= 0 and np.isfinite(dist.limit_tolerance)
+            and dist.limit_tolerance >= 0.0):
+        raise InputError("distribution: length_scale_m and regularization must be finite and > 0, edges >= 3, "
+                         "limit_weight and limit_tolerance finite and >= 0, limit_updates >= 0")

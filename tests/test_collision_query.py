@@ -282,6 +282,14 @@ def test_bad_query_input():
         query_motion(scene, Q, 0.01)
     with pytest.raises(InputError, match="places"):
         query_motion(scene, kin.neutral(), 0.01, options=QueryOptions(places="some"))
+    # a zero chunk was a bare "range() arg 3 must not be zero"; the others were taken as given
+    for bad, message in ((QueryOptions(chunk_frames=0), "chunk_frames 0 must be >= 1"),
+                         (QueryOptions(max_points_per_pair=0), "max_points_per_pair 0 must be >= 1"),
+                         (QueryOptions(patch_tolerance_m=np.nan), "patch_tolerance_m nan must be a finite")):
+        with pytest.raises(InputError, match=message):
+            query_motion(scene, kin.neutral(), 0.01, options=bad)
+        with pytest.raises(InputError, match=message):
+            query_placements(scene, np.tile(np.eye(4), (len(kin.character.links), 1, 1)), 0.01, options=bad)
     T = np.tile(np.eye(4), (len(kin.character.links), 1, 1))
     T[0, 0, 3] = np.nan
     with pytest.raises(InputError, match="non-finite"):

@@ -153,6 +153,21 @@ def query_frames(scene: CollisionScene, R: np.ndarray, p: np.ndarray, threshold_
     return out
 
 
+def check_options(options: QueryOptions) -> None:
+    """Refuse an unknown ``places`` and counts or tolerances out of range (one line each).
+
+    Raises:
+        InputError: Naming the option and its valid range.
+    """
+    if options.places not in PLACES:
+        raise InputError(f"places '{options.places}' is not an option; valid: {', '.join(PLACES)}")
+    if not (np.isfinite(options.patch_tolerance_m) and options.patch_tolerance_m >= 0.0):
+        raise InputError(f"patch_tolerance_m {options.patch_tolerance_m:g} must be a finite number >= 0")
+    for name in ("max_points_per_pair", "max_triangle_contacts", "chunk_frames"):
+        if int(getattr(options, name)) < 1:
+            raise InputError(f"{name} {getattr(options, name)} must be >= 1")
+
+
 def query_motion(scene: CollisionScene, Q: np.ndarray, threshold_m: float, *,
                  options: QueryOptions = QueryOptions(), times: np.ndarray | None = None,
                  progress: Callable[[int, int], None] | None = None) -> tuple[ContactSet, QueryReport]:
@@ -174,8 +189,7 @@ def query_motion(scene: CollisionScene, Q: np.ndarray, threshold_m: float, *,
     """
     start = time.perf_counter()
     threshold_m = check_threshold(threshold_m)
-    if options.places not in PLACES:
-        raise InputError(f"places '{options.places}' is not an option; valid: {', '.join(PLACES)}")
+    check_options(options)
     Q = check_configurations(scene.kin, Q, times)
     narrow = NarrowPhase(threshold_m, options.places, options.max_triangle_contacts)
     parts: list[dict[str, np.ndarray]] = []
@@ -204,6 +218,7 @@ def query_placements(scene: CollisionScene, T_world_link: np.ndarray, threshold_
         The contact set.
     """
     threshold_m = check_threshold(threshold_m)
+    check_options(options)
     T = np.asarray(T_world_link, dtype=float)
     T = T[None] if T.ndim == 3 else T
     if not np.isfinite(T).all():

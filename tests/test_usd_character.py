@@ -185,3 +185,25 @@ def test_q_local_round_trip_property(seed):
     Q2 = local_to_q(kin, t, quat)
     err = max(np.linalg.norm(pin.difference(kin.model, a, b)) for a, b in zip(Q, Q2, strict=True))
     assert err < 1e-9
+
+
+@pytest.mark.parametrize(("prim", "attr", "value", "fragment"), [
+    ("/Humanoid/Links/Hips", "modan:mass", -7.0, "modan:mass -7 must be a finite number >= 0"),
+    ("/Humanoid/Links/Hips", "modan:mass", float("nan"), "modan:mass nan must be a finite number >= 0"),
+    ("/Humanoid/Links/Hips", "modan:diagonalInertia", Gf.Vec3f(float("nan"), 0.06, 0.06),
+     "modan:diagonalInertia (nan, 0.06, 0.06) must be three finite numbers >= 0"),  # was a Pinocchio traceback
+    ("/Humanoid/Links/Hips", "modan:principalAxes", Gf.Quatf(0.0, 0.0, 0.0, 0.0), "is not a rotation"),  # scipy's
+    ("/Humanoid/Links/Spine", "modan:limit:rotX:high", -40.0, "low end above its high end"),
+    ("/Humanoid", "modan:gravity", -9.8, "modan:gravity -9.8 must be a finite number >= 0"),
+])
+def test_values_no_computation_can_use_are_refused_but_still_checked(tmp_path, prim, attr, value, fragment):
+    from modan_usd.errors import CharacterError
+    from modan_usd.usd.consistency import check_stage
+
+    stage = new_stage()
+    write_character(stage, build_humanoid(40), with_meshes=False)
+    stage.GetPrimAtPath(prim).GetAttribute(attr).Set(value)
+    with pytest.raises(CharacterError, match=fragment.replace("(", r"\(").replace(")", r"\)")):
+        read_character(stage)
+    report = check_stage(stage)  # the checker reads without the refusal and reports the problem itself
+    assert any(issue.severity == "error" for issue in report.issues)

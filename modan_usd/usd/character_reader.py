@@ -129,8 +129,55 @@ def _get(prim: Usd.Prim, name: str, default: object) -> object:
     return default if value is None else value
 
 
-def link_from_prim(prim: Usd.Prim, base: Link) -> Link:
-    """Overlay the MODAN attributes of a link prim on a base link."""
+def _vector(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{float(x):g}" for x in v) + ")"
+
+
+def _refuse(prim: Usd.Prim, name: str, value: object, rule: str) -> None:
+    raise CharacterError(f"link prim {prim.GetPath()}: {name} {value} {rule}; 'modan check' lists every problem "
+                         "of the character")
+
+
+def check_link_values(prim: Usd.Prim) -> None:
+    """Refuse the authored link values no computation can use, each in one line naming the attribute.
+
+    Refused: NaN or infinite values, a negative mass, inertia, weight, importance or torque, a zero
+    rotation, a limit whose low end is above its high end. The consistency checker reads characters
+    without this check, to report every problem at once.
+    """
+    def number(name: str) -> None:
+        value = _get(prim, name, None)
+        if value is not None and not (np.isfinite(float(value)) and float(value) >= 0.0):
+            _refuse(prim, name, f"{float(value):g}", "must be a finite number >= 0")
+
+    for name in ("modan:mass", "modan:stiffnessWeight", "modan:importance", "modan:maxTorque"):
+        number(name)
+    for name, rule in (("modan:diagonalInertia", ">= 0"), ("modan:centerOfMass", ""), ("modan:jointAxis", "")):
+        value = _get(prim, name, None)
+        if value is None:
+            continue
+        v = np.array(value, dtype=float)
+        if not np.isfinite(v).all() or (rule and (v < 0.0).any()):
+            _refuse(prim, name, _vector(v), "must be three finite numbers" + (f" {rule}" if rule else ""))
+    w = _get(prim, "modan:principalAxes", None)
+    if w is not None:
+        q = np.array([w.GetReal(), *w.GetImaginary()], dtype=float)
+        if not (np.isfinite(q).all() and np.linalg.norm(q) > 1e-6):
+            _refuse(prim, "modan:principalAxes", _vector(q), "is not a rotation (a zero or non-finite quaternion)")
+    for n in ("rotX", "rotY", "rotZ", "angle"):
+        low, high = _get(prim, f"modan:limit:{n}:low", None), _get(prim, f"modan:limit:{n}:high", None)
+        for side, value in (("low", low), ("high", high)):
+            if value is not None and not np.isfinite(float(value)):
+                _refuse(prim, f"modan:limit:{n}:{side}", f"{float(value):g}", "must be a finite number of degrees")
+        if low is not None and high is not None and float(low) > float(high):
+            _refuse(prim, f"modan:limit:{n}", f"[{float(low):g}, {float(high):g}] deg", "has its low end above its "
+                    "high end")
+
+
+def link_from_prim(prim: Usd.Prim, base: Link, *, check_values: bool = True) -> Link:
+    """Overlay the MODAN attributes of a link prim on a base link (checked by :func:`check_link_values`)."""
+    if check_values:
+        check_link_values(prim)
     w = _get(prim, "modan:principalAxes", None)
     moments = np.array(_get(prim, "modan:diagonalInertia", np.diag(base.inertia_kgm2)), dtype=float)
     if w is not None:
@@ -181,8 +228,11 @@ def bare_links(skel: SkeletonData) -> list[Link]:
     return links
 
 
-def read_environment(root: Usd.Prim) -> tuple[Environment, str]:
-    """Environment data and preset name from ``ModanCharacterAPI`` (defaults when absent)."""
+def read_environment(root: Usd.Prim, *, check_values: bool = True) -> tuple[Environment, str]:
+    """Environment data and preset name from ``ModanCharacterAPI`` (defaults when absent).
+
+    With ``check_values``, a non-finite value, or a negative gravity or friction, is refused in one line.
+    """
     env = Environment()
     values = {
         "gravity_mps2": float(_get(root, "modan:gravity", env.gravity_mps2)),
@@ -192,10 +242,21 @@ def read_environment(root: Usd.Prim) -> tuple[Environment, str]:
         "epsilon": float(_get(root, "modan:epsilon", env.epsilon)),
         "ground_height_m": float(_get(root, "modan:groundHeight", env.ground_height_m)),
     }
+    if check_values:
+        names = {"gravity_mps2": "modan:gravity", "static_friction": "modan:staticFriction",
+                 "dynamic_friction": "modan:dynamicFriction", "relaxation": "modan:relaxation",
+                 "epsilon": "modan:epsilon", "ground_height_m": "modan:groundHeight"}
+        for key, value in values.items():
+            at_least_zero = key in ("gravity_mps2", "static_friction", "dynamic_friction")
+            if not np.isfinite(value) or (at_least_zero and value < 0.0):
+                raise CharacterError(f"{root.GetPath()}: {names[key]} {value:g} must be a finite number"
+                                     + (" >= 0" if at_least_zero else "") + "; 'modan check' lists every problem "
+                                     "of the character")
     return Environment(**values), str(_get(root, "modan:preset", ""))
 
 
-def read_character(stage: Usd.Stage, prim_path: str | None = None, *, require_links: bool = True) -> Character:
+def read_character(stage: Usd.Stage, prim_path: str | None = None, *, require_links: bool = True,
+                   check_values: bool = True) -> Character:
     """Read a character: skeleton, MODAN link attributes and environment.
 
     Args:
@@ -203,6 +264,8 @@ def read_character(stage: Usd.Stage, prim_path: str | None = None, *, require_li
         prim_path: The SkelRoot to read (default: the first one).
         require_links: Refuse joints that have no ``ModanLinkAPI`` prim
             (otherwise they get neutral attributes, as ``modan rig`` starts from).
+        check_values: Refuse link values no computation can use (:func:`check_link_values`); the
+            consistency checker reads without, to report every problem itself.
 
     Returns:
         The character, in metres, in the stage's world frame.
@@ -218,8 +281,9 @@ def read_character(stage: Usd.Stage, prim_path: str | None = None, *, require_li
         shown = ", ".join(missing[:8]) + (" ..." if len(missing) > 8 else "")
         raise CharacterError(f"{len(missing)} joints have no MODAN link prim ({shown}); "
                              "run 'modan rig' on this stage first")
-    links = [link_from_prim(prims[link.joint_path], link) if link.joint_path in prims else link for link in links]
-    env, preset = read_environment(skel.skel_root)
+    links = [link_from_prim(prims[link.joint_path], link, check_values=check_values) if link.joint_path in prims
+             else link for link in links]
+    env, preset = read_environment(skel.skel_root, check_values=check_values)
     up = str(UsdGeom.GetStageUpAxis(stage))
     return Character(name=skel.skel_root.GetName(), links=tuple(links), environment=env, preset=preset,
                      up_axis="Z" if up == "Z" else "Y", meters_per_skel_unit=skel.meters_per_skel_unit,

@@ -296,7 +296,7 @@ def _read_for_checks(root: Usd.Prim) -> tuple[Character | None, dict[str, str], 
     if any(_joint_type_of(prim) not in JOINT_TYPES for prim in _modan_link_prims(root)):
         return None, {}, []
     try:
-        character = read_character(root.GetStage(), str(root.GetPath()), require_links=False)
+        character = read_character(root.GetStage(), str(root.GetPath()), require_links=False, check_values=False)
     except Exception as exc:  # a checker reports what it cannot read instead of crashing
         text = str(exc).strip().splitlines()
         detail = text[-1].strip() if text else type(exc).__name__

@@ -207,3 +207,38 @@ def test_values_no_computation_can_use_are_refused_but_still_checked(tmp_path, p
         read_character(stage)
     report = check_stage(stage)  # the checker reads without the refusal and reports the problem itself
     assert any(issue.severity == "error" for issue in report.issues)
+
+
+@pytest.mark.parametrize(("damage", "fragment"), [
+    ("nan", "has a non-finite transform at time 2, joint 'Hips/Spine'"),  # was numpy's "SVD did not converge"
+    ("short", "translations holds 14 values at time 2 for the animation's 15 joints"),  # UsdSkel only warned
+    ("huge", "has a translation beyond 1e+07 stage units (3e+38) at time 2, joint 'Hips'"),  # overflowed later
+])
+def test_a_damaged_animation_is_refused_where_it_is_read(tmp_path, damage, fragment):
+    from modan_usd.errors import StageError
+    from modan_usd.usd.render_io import read_render_data
+
+    character = build_humanoid(40)
+    kin = build_model(character)
+    stage = new_stage()
+    write_character(stage, character, with_meshes=True)
+    Q = np.tile(kin.neutral(), (4, 1))
+    write_motion(stage, kin, np.arange(4.0), Q, "/Humanoid/Animations/Clip")
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/Humanoid/Animations/Clip"))
+    if damage == "nan":
+        rotations = list(anim.GetRotationsAttr().Get(2.0))
+        rotations[1] = Gf.Quatf(float("nan"), 0.0, 0.0, 0.0)
+        anim.GetRotationsAttr().Set(Vt.QuatfArray(rotations), 2.0)
+    else:
+        translations = list(anim.GetTranslationsAttr().Get(2.0))
+        if damage == "short":
+            translations = translations[:-1]
+        else:
+            translations[0] = Gf.Vec3f(3e38, 0.0, 0.0)
+        anim.GetTranslationsAttr().Set(Vt.Vec3fArray(translations), 2.0)
+    stage = open_stage(save_stage_as(stage, tmp_path / "damaged.usda"))
+    pattern = fragment.replace("(", r"\(").replace(")", r"\)").replace("+", r"\+")
+    with pytest.raises(StageError, match=pattern):
+        read_motion(stage, kin)  # every solver command reads through here
+    with pytest.raises(StageError, match=pattern):
+        read_render_data(stage)  # the renderer's own UsdSkel path

@@ -11,6 +11,10 @@ from modan_usd.character.pose import local_to_q, q_to_local
 from modan_usd.errors import InputError, StageError
 from modan_usd.usd.character_reader import read_skeleton, to_numpy
 
+#: Largest joint translation an animation may hold, in stage units (1e7 m is 10000 km): beyond it a value
+#: is damaged, and the solvers' sums overflow
+MAX_TRANSLATION = 1e7
+
 
 def animation_of(stage: Usd.Stage, prim_path: str | None = None) -> UsdSkel.Animation | None:
     """The SkelAnimation bound to the character's skeleton (``skel:animationSource``), if any."""
@@ -41,13 +45,44 @@ def read_local_transforms(stage: Usd.Stage, times: np.ndarray, prim_path: str | 
     """
     skel = read_skeleton(stage, prim_path)
     query = UsdSkel.Cache().GetSkelQuery(skel.skeleton)
+    anim = animation_of(stage, prim_path)
     out = []
     for t in np.atleast_1d(times):
+        if anim is not None:
+            check_sample_sizes(anim, float(t))
         xf = query.ComputeJointLocalTransforms(Usd.TimeCode(float(t)), False)
         if xf is None or len(xf) != len(skel.joints):
             raise StageError(f"UsdSkel could not compute joint transforms at time {t}")
         out.append(to_numpy(xf))
-    return np.stack(out)
+    M = np.stack(out)
+    check_local_transforms(M, np.atleast_1d(times), skel.joints, str(skel.skel_root.GetPath()))
+    return M
+
+
+def check_local_transforms(M: np.ndarray, times: np.ndarray, joints: tuple[str, ...] | list[str], where: str) -> None:
+    """Refuse joint transforms (F, n, 4, 4) with a non-finite entry or a translation above ``MAX_TRANSLATION``.
+
+    Raises:
+        StageError: Naming the first such time and joint.
+    """
+    finite = np.isfinite(M).all(axis=(2, 3))
+    small = (np.abs(np.where(np.isfinite(M[..., :3, 3]), M[..., :3, 3], 0.0)) <= MAX_TRANSLATION).all(axis=2)
+    bad = ~(finite & small)
+    if bad.any():
+        f, j = (int(i) for i in np.argwhere(bad)[0])
+        what = "a non-finite transform" if not finite[f, j] else \
+            f"a translation beyond {MAX_TRANSLATION:g} stage units ({np.abs(M[f, j, :3, 3]).max():.3g})"
+        raise StageError(f"the animation of {where} has {what} at time {float(times[f]):g}, joint '{joints[j]}'")
+
+
+def check_sample_sizes(anim: UsdSkel.Animation, t: float) -> None:
+    """Refuse an animation whose arrays at ``t`` do not hold one value per joint (UsdSkel only warns)."""
+    n = len(anim.GetJointsAttr().Get() or [])
+    for attr in (anim.GetTranslationsAttr(), anim.GetRotationsAttr(), anim.GetScalesAttr()):
+        value = attr.Get(Usd.TimeCode(t))
+        if value is not None and len(value) != n:
+            raise StageError(f"{attr.GetPath()} holds {len(value)} values at time {t:g} for the animation's {n} "
+                             "joints")
 
 
 def read_motion(stage: Usd.Stage, kin: KinematicModel, times: np.ndarray | None = None,

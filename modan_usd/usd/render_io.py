@@ -26,6 +26,7 @@ from pxr import Gf, Usd, UsdGeom, UsdSkel
 
 from modan_usd.errors import StageError, unknown_name
 from modan_usd.usd.character_reader import to_numpy
+from modan_usd.usd.motion_io import check_local_transforms, check_sample_sizes
 
 DEFAULT = Usd.TimeCode.Default()
 
@@ -357,12 +358,18 @@ def _poses(stage: Usd.Stage, root: UsdSkel.Root, query: UsdSkel.SkeletonQuery, m
     times = np.atleast_1d(np.asarray(times, dtype=float))
     local, skel, skin = [], [], []
     has_bind = bool(query.HasBindPose())
+    anim_query = query.GetAnimQuery()
+    anim = UsdSkel.Animation(anim_query.GetPrim()) if anim_query and anim_query.GetPrim().IsA(UsdSkel.Animation) \
+        else None
     for t in times:
         code = Usd.TimeCode(float(t))
+        if anim is not None:
+            check_sample_sizes(anim, float(t))
         local.append(to_numpy(query.ComputeJointLocalTransforms(code, False)))
         skel.append(to_numpy(query.ComputeJointSkelTransforms(code, False)))
         xf = query.ComputeSkinningTransforms(code) if has_bind else None
         skin.append(to_numpy(xf) if xf is not None else skel[-1])
+    check_local_transforms(np.stack(local), times, joints, str(root.GetPath()))
     bind = skeleton.GetBindTransformsAttr().Get()
     T_bind = to_numpy(bind) if has_bind and bind is not None else np.tile(np.eye(4), (len(joints), 1, 1))
     mass, com = _link_masses(stage, root.GetPrim(), joints)

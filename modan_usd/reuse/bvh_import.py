@@ -33,7 +33,6 @@ from modan_usd.reuse.bvh_kinematics import local_quaternions
 from modan_usd.reuse.bvh_units import Units, choose_units, stature
 from modan_usd.reuse.mapping import RoleMap, assign_roles, leaf_name
 from modan_usd.reuse.resample import resample, uniform_times
-from modan_usd.solvers.motion.keyframes import MAX_FRAMES
 
 UP = np.array([0.0, 1.0, 0.0])
 
@@ -174,10 +173,6 @@ def import_bvh(bvh: Bvh, *, scale: float | None = None, height_m: float | None =
     if fps is not None and abs(fps - rate) > 1e-9:
         if not np.isfinite(fps) or fps <= 0:
             raise InputError(f"--fps {fps} must be a positive number")
-        if (bvh.n_frames - 1) / rate * fps + 1 > MAX_FRAMES:
-            raise InputError(f"--fps {fps:g} over the file's {(bvh.n_frames - 1) / rate:g} s would make "
-                             f"{(bvh.n_frames - 1) / rate * fps + 1:.3g} frames (at most {MAX_FRAMES}); "
-                             "choose a lower fps")
         new_s = uniform_times((bvh.n_frames - 1) / rate, fps)
         Q = resample(kin, times / rate, Q, new_s)
         notes.append(f"resampled from {rate:g} to {fps:g} frames per second ({bvh.n_frames} -> {len(new_s)} frames)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from modan_usd.character.pinocchio_model import KinematicModel
+from modan_usd.errors import InputError
+from modan_usd.solvers.motion.keyframes import MAX_FRAMES
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
@@ -52,6 +54,13 @@ def resample(kin: KinematicModel, times_s: np.ndarray, Q: np.ndarray, new_times_
 
 
 def uniform_times(duration_s: float, fps: float) -> np.ndarray:
-    """``0, 1/fps, ...`` up to the last whole frame within ``duration_s`` (at least one frame), s."""
-    n = int(np.floor(duration_s * fps + 1e-6)) + 1
-    return np.arange(n) / fps
+    """``0, 1/fps, ...`` up to the last whole frame within ``duration_s`` (at least one frame), s.
+
+    Raises:
+        InputError: When that would be more than ``MAX_FRAMES`` frames (before any array is made).
+    """
+    frames = np.floor(duration_s * fps + 1e-6) + 1
+    if frames > MAX_FRAMES:
+        raise InputError(f"{fps:g} fps over {duration_s:g} s would make {frames:.3g} frames (at most {MAX_FRAMES}); "
+                         "choose a lower fps")
+    return np.arange(int(frames)) / fps

@@ -38,16 +38,10 @@ def tf_error_detail(exc: BaseException) -> str:
     error, the root cause first (e.g. a parse error with its file, line and column) and USD's
     generic "Failed to open layer" last. The reasons are kept, the generic one only when alone.
     """
-    reasons = []
-    for chunk in re.split(r"\s*Error in '", str(exc)):
-        head, sep, reason = chunk.partition("' : '")
-        if not sep:
-            head, sep, reason = chunk.partition(" : '")
-        text = " ".join((reason if sep else chunk).strip().rstrip("'").split())
-        if text and text not in reasons:
-            reasons.append(text)
+    found = re.findall(r"Error in '.*? : '(.*?)'\s*(?=Error in '|$)", str(exc), re.S)
+    reasons = list(dict.fromkeys(" ".join(r.split()) for r in found if r.strip()))
     specific = [r for r in reasons if not r.startswith("Failed to open layer")]
-    return "; ".join(specific or reasons) or type(exc).__name__
+    return "; ".join(specific or reasons) or " ".join(str(exc).split()) or type(exc).__name__
 
 
 def open_layer(path: Path, what: str) -> Sdf.Layer:

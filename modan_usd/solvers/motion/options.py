@@ -123,8 +123,6 @@ def check_options(kin: KinematicModel, motion: Motion, options: OptimizeOptions)
         raise InputError(f"keys '{options.keys}' does not exist; key modes are: {', '.join(KEY_MODES)}")
     if options.dynamics not in DYNAMICS_MODES:
         raise InputError(f"dynamics '{options.dynamics}' does not exist; modes are: {', '.join(DYNAMICS_MODES)}")
-    if not options.max_step > 0.0:
-        raise InputError(f"max_step {options.max_step:g} must be > 0")
     _check_numbers(options)
     repair = options.limit_repair
     if repair.window < 1 or repair.max_span < 3 or repair.max_rounds < 0 or repair.attempts < 1 \
